@@ -1,0 +1,1 @@
+"""NSB tasks, the null-space composer, the supervisor and the limits: pure functions, no I/O."""

@@ -1,0 +1,1 @@
+"""Camera model and detectors (simulated, or a real one behind the same interface)."""

@@ -1,0 +1,1 @@
+"""The MAVLink adapter: telemetry in, commands, the setpoint streamer."""

@@ -1,0 +1,1 @@
+"""The operator's side: offline planning, plan distribution, monitoring, reports."""
