@@ -1,0 +1,44 @@
+"""MAVLink 2 for the whole project: pymavlink's generated codec under an asyncio transport.
+
+    from swarmcore.mavlink import MavlinkTransport, SigningConfig, mavlink2, parse_signing_key
+
+See `swarmcore.mavlink.transport` for the transport and a usage example, and
+`swarmcore.mavlink.signing` for keys and the unsigned allow-lists.
+"""
+
+from swarmcore.mavlink.codec import MAVLinkMessage, encoder, mavlink2, new_codec
+from swarmcore.mavlink.signing import (
+    ARDUPILOT_UNSIGNED_ALLOWED,
+    PX4_UNSIGNED_ALLOWED,
+    SigningConfig,
+    parse_signing_key,
+    signing_timestamp_now,
+)
+from swarmcore.mavlink.transport import (
+    Direction,
+    LinkClosed,
+    LinkStats,
+    MavlinkTransport,
+    Peer,
+    Received,
+    TapCallback,
+)
+
+__all__ = [
+    "ARDUPILOT_UNSIGNED_ALLOWED",
+    "PX4_UNSIGNED_ALLOWED",
+    "Direction",
+    "LinkClosed",
+    "LinkStats",
+    "MAVLinkMessage",
+    "MavlinkTransport",
+    "Peer",
+    "Received",
+    "SigningConfig",
+    "TapCallback",
+    "encoder",
+    "mavlink2",
+    "new_codec",
+    "parse_signing_key",
+    "signing_timestamp_now",
+]

@@ -1,0 +1,252 @@
+"""The shared MAVLink transport over real loopback sockets and a pty pair."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+
+import pytest
+
+from swarmcore.errors import ConfigError, LinkError
+from swarmcore.linkspec import parse_link
+from swarmcore.mavlink import (
+    MavlinkTransport,
+    Received,
+    SigningConfig,
+    mavlink2,
+    new_codec,
+    parse_signing_key,
+)
+
+KEY = bytes(range(32))
+
+
+def heartbeat() -> mavlink2.MAVLink_heartbeat_message:
+    return mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+    )
+
+
+async def recv_type(link: MavlinkTransport, msg_type: str, timeout_s: float = 2.0) -> Received:
+    async with asyncio.timeout(timeout_s):
+        while True:
+            rx = await link.recv()
+            if rx.msg.get_type() == msg_type:
+                return rx
+
+
+async def test_udpout_sends_first_and_udpin_answers_the_last_speaker(unused_udp_port: int) -> None:
+    spec_in = parse_link(f"udpin:127.0.0.1:{unused_udp_port}")
+    spec_out = parse_link(f"udpout:127.0.0.1:{unused_udp_port}")
+    async with (
+        MavlinkTransport(spec_in, system_id=255, component_id=190) as server,
+        MavlinkTransport(spec_out, system_id=1, component_id=1) as vehicle_a,
+        MavlinkTransport(spec_out, system_id=2, component_id=1) as vehicle_b,
+    ):
+        assert not server.send(heartbeat()), "udpin must not send before anyone spoke"
+        assert vehicle_a.send(heartbeat())
+        rx_a = await recv_type(server, "HEARTBEAT")
+        assert rx_a.msg.get_srcSystem() == 1
+        assert rx_a.peer == vehicle_a.local_address
+        assert vehicle_b.send(heartbeat())
+        rx_b = await recv_type(server, "HEARTBEAT")
+        assert rx_b.msg.get_srcSystem() == 2
+        assert set(server.peers) == {vehicle_a.local_address, vehicle_b.local_address}
+        # answers whoever spoke last: vehicle b
+        assert server.send(heartbeat())
+        rx = await recv_type(vehicle_b, "HEARTBEAT")
+        assert rx.msg.get_srcSystem() == 255 and rx.msg.get_srcComponent() == 190
+        assert vehicle_a.recv_nowait() is None
+        # an explicit peer reaches vehicle a
+        assert server.send(heartbeat(), peer=vehicle_a.local_address)
+        await recv_type(vehicle_a, "HEARTBEAT")
+        assert server.stats.frames_rx == 2 and server.stats.frames_tx == 2
+
+
+async def test_sequence_numbers_advance_per_peer(unused_udp_port: int) -> None:
+    spec_in = parse_link(f"udpin:127.0.0.1:{unused_udp_port}")
+    spec_out = parse_link(f"udpout:127.0.0.1:{unused_udp_port}")
+    async with (
+        MavlinkTransport(spec_in, system_id=255, component_id=190) as server,
+        MavlinkTransport(spec_out, system_id=1, component_id=1) as vehicle,
+    ):
+        for _ in range(3):
+            vehicle.send(heartbeat())
+        seqs = [(await recv_type(server, "HEARTBEAT")).msg.get_seq() for _ in range(3)]
+        assert seqs == [0, 1, 2]
+
+
+async def test_tcpin_and_tcp(unused_tcp_port: int) -> None:
+    async with MavlinkTransport(
+        parse_link(f"tcpin:127.0.0.1:{unused_tcp_port}"), system_id=1, component_id=1
+    ) as server:
+        async with MavlinkTransport(
+            parse_link(f"tcp:127.0.0.1:{unused_tcp_port}"), system_id=255, component_id=190
+        ) as client:
+            client.send(heartbeat())
+            rx = await recv_type(server, "HEARTBEAT")
+            assert rx.msg.get_srcSystem() == 255
+            assert server.send(heartbeat())
+            assert (await recv_type(client, "HEARTBEAT")).msg.get_srcSystem() == 1
+        # the client went away: the server drops it and goes on
+        for _ in range(200):
+            if not server.peers:
+                break
+            await asyncio.sleep(0.01)
+        assert not server.peers
+
+
+async def test_tcp_to_nobody_is_a_link_error(unused_tcp_port: int) -> None:
+    link = MavlinkTransport(
+        parse_link(f"tcp:127.0.0.1:{unused_tcp_port}"), system_id=1, component_id=1
+    )
+    with pytest.raises(LinkError, match="cannot open"):
+        await link.open()
+
+
+async def test_serial_over_a_pty_pair() -> None:
+    master_fd, slave_fd = os.openpty()
+    try:
+        spec = parse_link(f"serial:{os.ttyname(slave_fd)}:115200")
+        async with MavlinkTransport(spec, system_id=1, component_id=1) as link:
+            peer_codec = new_codec(255, 190)
+            os.write(master_fd, heartbeat().pack(peer_codec))
+            rx = await recv_type(link, "HEARTBEAT")
+            assert rx.msg.get_srcSystem() == 255
+            assert link.send(heartbeat())
+            loop = asyncio.get_running_loop()
+            got: list = []
+            ready = asyncio.Event()
+
+            def readable() -> None:
+                got.extend(peer_codec.parse_buffer(os.read(master_fd, 1024)) or [])
+                if got:
+                    ready.set()
+
+            loop.add_reader(master_fd, readable)
+            try:
+                async with asyncio.timeout(2.0):
+                    await ready.wait()
+            finally:
+                loop.remove_reader(master_fd)
+            assert got[0].get_type() == "HEARTBEAT" and got[0].get_srcSystem() == 1
+    finally:
+        os.close(master_fd)
+        os.close(slave_fd)
+
+
+async def test_bad_input_is_counted_never_raised(unused_udp_port: int) -> None:
+    taps: list[tuple[str, bytes]] = []
+    spec_in = parse_link(f"udpin:127.0.0.1:{unused_udp_port}")
+    async with (
+        MavlinkTransport(
+            spec_in, system_id=1, component_id=1, tap=lambda d, b, _t: taps.append((d, b))
+        ) as server,
+        MavlinkTransport(
+            parse_link(f"udpout:127.0.0.1:{unused_udp_port}"), system_id=255, component_id=190
+        ) as client,
+    ):
+        codec = new_codec(255, 190)
+        good = heartbeat().pack(codec)
+        corrupt = bytearray(good)
+        corrupt[-1] ^= 0xFF
+        assert client._udp is not None
+        client._udp.sendto(b"\x00garbage\x01\x02", client.last_peer)
+        client._udp.sendto(bytes(corrupt), client.last_peer)
+        client._udp.sendto(good[:5], client.last_peer)  # truncated
+        client._udp.sendto(good, client.last_peer)
+        await recv_type(server, "HEARTBEAT")
+        stats = server.stats
+        assert stats.bad_prefix >= 1
+        assert stats.bad_crc == 1
+        assert stats.bad_other >= 1
+        assert stats.frames_rx == 1
+        assert [d for d, _ in taps].count("rx") == 4
+        assert taps[-1] == ("rx", good)
+
+
+async def test_signing_accepts_signed_and_rejects_unsigned_and_wrong_key(
+    unused_udp_port: int,
+) -> None:
+    port = unused_udp_port
+    required = SigningConfig(key=KEY, require_signed=True)
+    async with (
+        MavlinkTransport(
+            parse_link(f"udpin:127.0.0.1:{port}"), system_id=1, component_id=1, signing=required
+        ) as vehicle,
+        MavlinkTransport(
+            parse_link(f"udpout:127.0.0.1:{port}"),
+            system_id=255, component_id=190, signing=SigningConfig(key=KEY),
+        ) as good_client,
+        MavlinkTransport(
+            parse_link(f"udpout:127.0.0.1:{port}"), system_id=254, component_id=190
+        ) as unsigned_client,
+        MavlinkTransport(
+            parse_link(f"udpout:127.0.0.1:{port}"),
+            system_id=253, component_id=190, signing=SigningConfig(key=bytes(32)),
+        ) as wrong_client,
+    ):
+        unsigned_client.send(heartbeat())
+        wrong_client.send(heartbeat())
+        good_client.send(heartbeat())
+        rx = await recv_type(vehicle, "HEARTBEAT")
+        assert rx.msg.get_srcSystem() == 255
+        assert rx.msg.get_signed()
+        assert vehicle.stats.bad_signature == 2
+        # the vehicle signs its answer; the keyed client checks it
+        vehicle.send(heartbeat())
+        answer = await recv_type(good_client, "HEARTBEAT")
+        assert answer.msg.get_signed()
+        # a replayed signed frame (same timestamp) is refused
+        replay = rx.msg.get_msgbuf()
+        assert good_client._udp is not None
+        good_client._udp.sendto(bytes(replay), good_client.last_peer)
+        good_client.send(heartbeat())
+        await recv_type(vehicle, "HEARTBEAT")
+        assert vehicle.stats.bad_signature == 3
+
+
+async def test_signing_allow_list_lets_heartbeat_through_unsigned(unused_udp_port: int) -> None:
+    port = unused_udp_port
+    signing = SigningConfig(
+        key=KEY, allow_unsigned=frozenset({mavlink2.MAVLINK_MSG_ID_HEARTBEAT})
+    )
+    async with (
+        MavlinkTransport(
+            parse_link(f"udpin:127.0.0.1:{port}"), system_id=1, component_id=1, signing=signing
+        ) as vehicle,
+        MavlinkTransport(
+            parse_link(f"udpout:127.0.0.1:{port}"), system_id=254, component_id=190
+        ) as client,
+    ):
+        client.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        client.send(heartbeat())
+        rx = await recv_type(vehicle, "HEARTBEAT")
+        assert not rx.msg.get_signed()
+        assert vehicle.stats.bad_signature == 1  # the COMMAND_LONG
+        assert vehicle.recv_nowait() is None
+
+
+async def test_close_ends_iteration_and_recv(unused_udp_port: int) -> None:
+    link = MavlinkTransport(
+        parse_link(f"udpin:127.0.0.1:{unused_udp_port}"), system_id=1, component_id=1
+    )
+    await link.open()
+
+    async def consume() -> int:
+        return sum([1 async for _ in link])
+
+    task = asyncio.create_task(consume())
+    await asyncio.sleep(0)
+    await link.close()
+    async with asyncio.timeout(1.0):
+        assert await task == 0
+    assert not link.send(heartbeat())
+
+
+def test_parse_signing_key() -> None:
+    assert parse_signing_key("00" * 32) == bytes(32)
+    with pytest.raises(ConfigError, match="64 hex digits"):
+        parse_signing_key("abcd")
+    with pytest.raises(ConfigError, match="hex"):
+        parse_signing_key("zz" * 32)
