@@ -1,0 +1,390 @@
+"""The mission plan (`plan.yaml`): the one format the ground-station planner writes and the
+companion reads.
+
+A plan is versioned (`format_version`), validated on load (a bad file raises one
+`swarmcore.errors.PlanError` naming what is wrong and where) and saved atomically (a temp file in
+the same directory, then a rename).
+
+Frames and units: every position is in the mission ENU frame (x east, y north, z up, metres)
+about the plan's geodetic `origin` (convert with `swarmcore.geodesy.LocalTangentPlane`); yaw psi
+is in radians counter-clockwise from +x (east).
+
+Per drone, keyed by its MAVLink system id:
+- `region`: the polygon(s) it patrols (exterior ring and holes, rings given open: the first
+  point is not repeated at the end);
+- `no_fly`: polygons it must never fly over (the area's holes and the no-fly features);
+- `altitude_band_m`: [lowest, highest] altitude in metres it may fly at while patrolling;
+- `start_m`: its start point (x, y) on the ground;
+- `trajectory`: the coverage trajectory w(t) = (x, y, z, psi) and its derivative.
+
+The trajectory representation
+-----------------------------
+A list of knots `[t_s, x_m, y_m, z_m, psi_rad, speed_m_s]` with strictly increasing times.
+Between two knots k and k+1 (duration T = t1 - t0) the drone moves along the straight chord
+from p0 to p1 while its speed changes linearly in time from speed0 to speed1 (constant
+acceleration): with tau = t - t0, the fraction of the chord travelled is
+
+    f(tau) = (speed0 * tau + (speed1 - speed0) * tau**2 / (2 T)) / ((speed0 + speed1) T / 2)
+
+so position = p0 + f(tau) (p1 - p0), velocity = f'(tau) (p1 - p0); the fraction is normalised so
+that the position is exactly p1 at t1 whatever the rounding of the stored numbers (the stored
+speeds give the shape of the profile; if both are zero the fraction is linear, tau / T). Yaw
+psi is linear in time between knots (knots hold the unwrapped angle so a turn is never taken the
+long way round; `sample` returns it wrapped into [-pi, pi)). The derivative is exact.
+Before the first knot the pose is the first knot's pose with zero rate; after the last knot,
+the last knot's pose with zero rate.
+
+The ground-station planner writes trajectories that stop at every corner: a straight leg is
+accelerate / cruise / decelerate (four knots), a corner is a turn on the spot (same
+position, yaw changing at a bounded rate). Example: a 40 m leg east at 20 m altitude, cruise
+4 m/s, acceleration 1 m/s^2, then a quarter turn to the left (to face north) in 3 s:
+
+    knots:
+    - [0.0,   0.0, 0.0, 20.0, 0.0,    0.0]   # start at rest, facing east
+    - [4.0,   8.0, 0.0, 20.0, 0.0,    4.0]   # 8 m to reach 4 m/s
+    - [10.0, 32.0, 0.0, 20.0, 0.0,    4.0]   # cruise 24 m
+    - [14.0, 40.0, 0.0, 20.0, 0.0,    0.0]   # 8 m to stop
+    - [17.0, 40.0, 0.0, 20.0, 1.5708, 0.0]   # turn on the spot to face north
+
+`Trajectory.sample(12.0)` gives pose (38.0, 0.0, 20.0, 0.0) and rate (2.0, 0.0, 0.0, 0.0)
+(decelerating: 6 m travelled 2 s after the 32 m knot, at 2 m/s).
+
+Digest: `plan_digest(plan)` is the sha256 of a canonical JSON serialisation (sorted keys, no
+whitespace, floats as Python's shortest round-trip repr); a plan saved and loaded again has the
+same digest. `drone_digest(plan, sysid)` covers the mission header and that drone's part only,
+for a drone to acknowledge what it was given.
+"""
+
+from __future__ import annotations
+
+import bisect
+import hashlib
+import json
+import logging
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from swarmcore.errors import PlanError
+from swarmcore.frames import wrap_pi
+from swarmcore.geodesy import GeoPoint
+
+logger = logging.getLogger(__name__)
+
+FORMAT_VERSION: Literal[1] = 1
+
+Point2 = tuple[float, float]
+Knot = tuple[float, float, float, float, float, float]
+"""[t_s, x_m, y_m, z_m, psi_rad (unwrapped), speed_m_s]."""
+
+Pose = tuple[float, float, float, float]
+"""(x_m, y_m, z_m, psi_rad)."""
+PoseRate = tuple[float, float, float, float]
+"""(vx_m_s, vy_m_s, vz_m_s, psi_rate_rad_s)."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Origin(_Model):
+    """The geodetic origin of the mission ENU frame (WGS84 degrees, metres above the ellipsoid)."""
+
+    lat_deg: float = Field(ge=-90.0, le=90.0)
+    lon_deg: float = Field(ge=-180.0, le=180.0)
+    alt_m: float = 0.0
+
+    def to_geopoint(self) -> GeoPoint:
+        return GeoPoint(self.lat_deg, self.lon_deg, self.alt_m)
+
+    @classmethod
+    def from_geopoint(cls, point: GeoPoint) -> Origin:
+        return cls(lat_deg=point.lat_deg, lon_deg=point.lon_deg, alt_m=point.alt_m)
+
+
+class MissionParameters(_Model):
+    """What the planner used and what the companion needs; defaults are the paper's."""
+
+    altitude_m: float = Field(20.0, gt=0.0, description="patrol altitude above the origin, m")
+    camera_fov_deg: float = Field(
+        90.0, gt=0.0, lt=180.0, description="camera field of view (square sensor), deg"
+    )
+    gimbal_pitch_deg: float = Field(
+        -90.0, ge=-90.0, le=0.0, description="camera pitch below the horizon; -90 = nadir, deg"
+    )
+    side_overlap: float = Field(
+        0.2, ge=0.0, lt=1.0, description="fraction of the footprint shared by adjacent lanes"
+    )
+    swath_m: float = Field(
+        gt=0.0, description="cross-track footprint width at the altitude (near edge), m"
+    )
+    lane_spacing_m: float = Field(
+        gt=0.0, description="nominal lane spacing = swath (1 - overlap), m"
+    )
+    cruise_speed_m_s: float = Field(5.0, gt=0.0, description="patrol speed on lanes, m/s")
+    max_accel_m_s2: float = Field(1.0, gt=0.0, description="acceleration used in the plan, m/s^2")
+    yaw_rate_deg_s: float = Field(30.0, gt=0.0, description="yaw rate of turns on the spot, deg/s")
+    sigma_ca_m: float = Field(10.0, gt=0.0, description="collision-avoidance threshold, m")
+    orbit_rate_deg_s: float = Field(5.0, gt=0.0, description="Phase 2 orbit angular rate, deg/s")
+    orbit_radius_m: float = Field(10.0, gt=0.0, description="Phase 2 orbit radius, m")
+    recruit_distance_m: float = Field(
+        300.0, gt=0.0, description="teammates within this distance of a target are recruited, m"
+    )
+    ring_radius_m: float | None = Field(
+        None, gt=0.0, description="Phase 3 ring radius, m; None: the companion chooses it"
+    )
+    confirmation_frames: int = Field(
+        5, ge=1, description="successive frames with the target in view that trigger Phase 2"
+    )
+    camera_frame_rate_hz: float = Field(10.0, gt=0.0, description="detector frame rate, Hz")
+
+
+class PolygonENU(_Model):
+    """A polygon in mission ENU metres: open rings (the first point is not repeated)."""
+
+    exterior: list[Point2] = Field(min_length=3)
+    holes: list[Annotated[list[Point2], Field(min_length=3)]] = Field(default_factory=list)
+
+    def as_shapely(self) -> Any:
+        """This polygon as a shapely Polygon (shapely is imported only here)."""
+        from shapely.geometry import Polygon
+
+        return Polygon(self.exterior, self.holes)
+
+
+class Metrics(_Model):
+    """Plan quality figures for one drone (informative: the companion does not need them)."""
+
+    area_m2: float
+    path_length_m: float = Field(description="whole trajectory, entry leg included")
+    entry_length_m: float = Field(description="transit from the start point to the first lane")
+    turns: int = Field(description="corners where the drone stops and turns")
+    flight_time_s: float
+    covered_fraction: float = Field(description="share of the region inside the footprint")
+    path_ratio: float = Field(
+        description="coverage path length (entry excluded) / (area / lane spacing)"
+    )
+
+
+class Trajectory(_Model):
+    """w(t) as knots; see the module docstring for the exact semantics."""
+
+    knots: list[Knot] = Field(min_length=1)
+
+    _times: list[float] = PrivateAttr(default_factory=list)
+
+    @field_validator("knots")
+    @classmethod
+    def _check_knots(cls, knots: list[Knot]) -> list[Knot]:
+        for i, knot in enumerate(knots):
+            if knot[5] < 0.0:
+                raise ValueError(f"knot {i} has a negative speed")
+            if i and knot[0] <= knots[i - 1][0]:
+                raise ValueError(f"knot {i}: time {knot[0]} does not increase")
+        return knots
+
+    def model_post_init(self, context: Any, /) -> None:
+        self._times = [k[0] for k in self.knots]
+
+    @property
+    def start_time_s(self) -> float:
+        return self.knots[0][0]
+
+    @property
+    def end_time_s(self) -> float:
+        return self.knots[-1][0]
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_time_s - self.start_time_s
+
+    def sample(self, t_s: float) -> tuple[Pose, PoseRate]:
+        """(pose, pose rate) at mission time `t_s`; held still outside the knots' time span."""
+        knots = self.knots
+        if t_s <= knots[0][0] or len(knots) == 1:
+            k = knots[0] if t_s <= knots[0][0] else knots[-1]
+            return (k[1], k[2], k[3], wrap_pi(k[4])), (0.0, 0.0, 0.0, 0.0)
+        if t_s >= knots[-1][0]:
+            k = knots[-1]
+            return (k[1], k[2], k[3], wrap_pi(k[4])), (0.0, 0.0, 0.0, 0.0)
+        i = bisect.bisect_right(self._times, t_s) - 1
+        return _segment_sample(knots[i], knots[i + 1], t_s)
+
+    def length_m(self) -> float:
+        """Length of the path in space (turns on the spot add nothing)."""
+        return sum(
+            math.dist(a[1:4], b[1:4]) for a, b in zip(self.knots, self.knots[1:], strict=False)
+        )
+
+
+def _segment_sample(k0: Knot, k1: Knot, t_s: float) -> tuple[Pose, PoseRate]:
+    t0, x0, y0, z0, psi0, s0 = k0
+    t1, x1, y1, z1, psi1, s1 = k1
+    period = t1 - t0
+    tau = t_s - t0
+    mean = 0.5 * (s0 + s1)
+    if mean > 0.0:
+        frac = (s0 * tau + (s1 - s0) * tau * tau / (2.0 * period)) / (mean * period)
+        frac_rate = (s0 + (s1 - s0) * tau / period) / (mean * period)
+    else:
+        frac = tau / period
+        frac_rate = 1.0 / period
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+    psi_rate = (psi1 - psi0) / period
+    pose = (x0 + frac * dx, y0 + frac * dy, z0 + frac * dz, wrap_pi(psi0 + psi_rate * tau))
+    rate = (frac_rate * dx, frac_rate * dy, frac_rate * dz, psi_rate)
+    return pose, rate
+
+
+class DronePlan(_Model):
+    """One drone's part of the plan."""
+
+    sysid: int = Field(ge=1, le=255, description="MAVLink system id")
+    region: list[PolygonENU] = Field(min_length=1)
+    no_fly: list[PolygonENU] = Field(default_factory=list)
+    altitude_band_m: tuple[float, float]
+    start_m: Point2
+    trajectory: Trajectory
+    metrics: Metrics | None = None
+
+    @model_validator(mode="after")
+    def _check_band(self) -> DronePlan:
+        low, high = self.altitude_band_m
+        if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high):
+            raise ValueError(f"altitude band {list(self.altitude_band_m)} is not 0 <= low <= high")
+        return self
+
+
+class Plan(_Model):
+    """A whole mission plan (see the module docstring)."""
+
+    format_version: Literal[1] = FORMAT_VERSION
+    mission_id: str = Field(min_length=1)
+    origin: Origin
+    parameters: MissionParameters
+    drones: dict[int, DronePlan] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _check_keys(self) -> Plan:
+        for key, drone in self.drones.items():
+            if key != drone.sysid:
+                raise ValueError(f"drone key {key} differs from its sysid {drone.sysid}")
+        return self
+
+    def drone(self, sysid: int) -> DronePlan:
+        """This drone's plan; PlanError if the plan has none for it."""
+        try:
+            return self.drones[sysid]
+        except KeyError:
+            raise PlanError(
+                f"plan {self.mission_id!r} has no drone {sysid} (has {sorted(self.drones)})"
+            ) from None
+
+
+def _canonical_json(data: Any) -> bytes:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def plan_digest(plan: Plan) -> str:
+    """sha256 (hex) of the plan's canonical serialisation."""
+    return hashlib.sha256(_canonical_json(plan.model_dump(mode="json"))).hexdigest()
+
+
+def drone_digest(plan: Plan, sysid: int) -> str:
+    """sha256 (hex) of the mission header plus one drone's part (what that drone acknowledges)."""
+    data = plan.model_dump(mode="json", exclude={"drones"})
+    data["drone"] = plan.drone(sysid).model_dump(mode="json")
+    return hashlib.sha256(_canonical_json(data)).hexdigest()
+
+
+def plan_to_yaml(plan: Plan) -> str:
+    """The plan as YAML text: block style for structure, flow style for points and knots."""
+    data = plan.model_dump(mode="json")
+    data["drones"] = {int(k): v for k, v in data["drones"].items()}  # sysids stay integers
+    return yaml.dump(
+        data,
+        Dumper=_PlanDumper,
+        sort_keys=False,
+        default_flow_style=False,
+        width=120,
+    )
+
+
+class _PlanDumper(yaml.SafeDumper):
+    """Writes lists of numbers on one line (points, knots), everything else in block style."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list[Any]) -> yaml.Node:
+    flow = all(isinstance(v, int | float) and not isinstance(v, bool) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_PlanDumper.add_representer(list, _represent_list)
+
+
+def save_plan(plan: Plan, path: str | Path) -> None:
+    """Write the plan to `path` atomically (a temp file beside it, then a rename)."""
+    path = Path(path)
+    text = plan_to_yaml(plan)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as tmp:
+            tmp.write(text)
+            tmp.flush()
+            os.fsync(tmp.fileno())
+        os.replace(tmp_name, path)
+    except BaseException:
+        Path(tmp_name).unlink(missing_ok=True)
+        raise
+    logger.debug("saved plan %s (%d drones) to %s", plan.mission_id, len(plan.drones), path)
+
+
+def plan_from_yaml(text: str, source: str = "<plan>") -> Plan:
+    """Parse and validate plan YAML; PlanError (one line: what and where) if it is not a plan."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark is not None else source
+        problem = getattr(exc, "problem", None) or "not valid YAML"
+        raise PlanError(f"plan is not valid YAML: {problem}", where) from None
+    if not isinstance(data, dict):
+        raise PlanError("plan must be a YAML mapping", source)
+    version = data.get("format_version")
+    if version != FORMAT_VERSION:
+        raise PlanError(
+            f"unsupported plan format_version {version!r} (this software reads {FORMAT_VERSION})",
+            source,
+        )
+    try:
+        return Plan.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"]) or "top level"
+        more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+        raise PlanError(f"invalid plan: {err['msg']}{more}", f"{source}: {loc}") from None
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read and validate a plan.yaml; PlanError (one line: what and where) on any problem."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PlanError(f"cannot read plan: {exc.strerror or exc}", str(path)) from None
+    except UnicodeDecodeError:
+        raise PlanError("plan is not UTF-8 text", str(path)) from None
+    return plan_from_yaml(text, str(path))
