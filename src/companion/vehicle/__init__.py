@@ -1,1 +1,43 @@
-"""The MAVLink adapter: telemetry in, commands, the setpoint streamer."""
+"""The MAVLink adapter: telemetry in, commands, the setpoint streamer.
+
+    from companion.vehicle import VehicleAdapter, VehicleConfig, VelocityCommand
+
+See `companion.vehicle.adapter` for a usage example and docs/vehicle.md for the rules it follows.
+"""
+
+from companion.vehicle.adapter import (
+    ModeNotConfirmed,
+    StateTimeout,
+    VehicleAdapter,
+    VehicleConfig,
+    VehicleNotReady,
+)
+from companion.vehicle.autopilot import Autopilot, FlightMode
+from companion.vehicle.commands import CommandAck, CommandClient, CommandPolicy
+from companion.vehicle.linkwatch import LinkState
+from companion.vehicle.setpoints import SetpointLimits, SetpointStreamer, VelocityCommand
+from companion.vehicle.telemetry import LandedState, Readiness, VehicleState
+from companion.vehicle.tlog import TlogWriter
+from companion.vehicle.vclock import VehicleClock
+
+__all__ = [
+    "Autopilot",
+    "CommandAck",
+    "CommandClient",
+    "CommandPolicy",
+    "FlightMode",
+    "LandedState",
+    "LinkState",
+    "ModeNotConfirmed",
+    "Readiness",
+    "SetpointLimits",
+    "SetpointStreamer",
+    "StateTimeout",
+    "TlogWriter",
+    "VehicleAdapter",
+    "VehicleClock",
+    "VehicleConfig",
+    "VehicleNotReady",
+    "VehicleState",
+    "VelocityCommand",
+]
