@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import threading
 from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -94,7 +95,9 @@ class DroneState(WireModel):
     vz_m_s: float
     phase: Phase
     battery_frac: Fraction = Field(description="remaining battery, 0..1")
-    target_id: TargetId | None = Field(None, description="target it inspects or rings, if any")
+    target_id: TargetId | None = Field(
+        default=None, description="target it inspects or rings, if any"
+    )
 
 
 class TargetAlert(WireModel):
@@ -108,7 +111,7 @@ class TargetAlert(WireModel):
     z_m: float = 0.0
     confidence: Fraction
     detector: DroneId = Field(description="the drone that first detected the target")
-    ring_radius_m: float | None = Field(None, gt=0.0, description="CONFIRMED: ring radius")
+    ring_radius_m: float | None = Field(default=None, gt=0.0, description="CONFIRMED: ring radius")
 
 
 class PlanOffer(WireModel):
@@ -126,7 +129,7 @@ class PlanAck(WireModel):
     sender: DroneId
     digest: str = Field(pattern=r"^[0-9a-f]{64}$")
     accepted: bool
-    reason: str = Field("", max_length=500)
+    reason: str = Field(default="", max_length=500)
 
 
 class MissionStart(WireModel):
@@ -139,7 +142,7 @@ class MissionStart(WireModel):
 class MissionCommand(WireModel):
     type: Literal["command"] = "command"
     kind: CommandKind
-    reason: str = Field("", max_length=500)
+    reason: str = Field(default="", max_length=500)
 
 
 WireMessage = Annotated[
@@ -267,15 +270,30 @@ def _has_non_finite(value: Any) -> bool:
 
 
 class WireDecoder:
-    """Decodes payloads received on this mission's keys; counts what it drops, never raises."""
+    """Decodes payloads received on this mission's keys; counts what it drops, never raises.
+
+    Thread-safe: zenoh may call `decode` from several of its threads at once.
+    """
 
     def __init__(self, keys: Keys) -> None:
         self.keys = keys
-        self.drops: Counter[str] = Counter()
-        self.accepted = 0
+        self._drops: Counter[str] = Counter()
+        self._accepted = 0
+        self._lock = threading.Lock()
+
+    @property
+    def drops(self) -> Counter[str]:
+        """A copy of the counts of dropped messages by `DropReason` value."""
+        with self._lock:
+            return Counter(self._drops)
+
+    @property
+    def accepted(self) -> int:
+        return self._accepted
 
     def _drop(self, reason: DropReason) -> None:
-        self.drops[reason.value] += 1
+        with self._lock:
+            self._drops[reason.value] += 1
 
     def decode(self, key: str, payload: bytes) -> WireModel | None:
         """The message received on `key`, or None (dropped and counted by reason)."""
@@ -314,7 +332,8 @@ class WireDecoder:
         ):
             self._drop(DropReason.SPOOFED_SENDER)
             return None
-        self.accepted += 1
+        with self._lock:
+            self._accepted += 1
         return message
 
     def count(self, reason: DropReason) -> None:

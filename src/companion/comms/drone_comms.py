@@ -1,0 +1,304 @@
+"""This drone's topics on the swarm bus.
+
+Out: its own state at a set rate, its target alerts and plan acknowledgements.
+In: teammates' states (latest per peer, stale ones dropped by age in the injected clock), their
+alerts, commands and plan offers from the ground station, and teammates appearing and vanishing
+(liveliness). Everything received is decoded by `swarmcore.wire.WireDecoder`: a bad message is
+dropped, counted by reason (`drops`) and logged at a limited rate; nothing received can raise
+into the caller.
+
+    comms = DroneComms(bus, Keys("m1"), drone_id=1, clock=clock)
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(comms.run())
+        tg.create_task(comms.run_state_publisher(lambda: my_state))
+        ...
+        peers = comms.peers()          # {drone_id: DroneState}, fresh only
+        for alert in comms.drain_alerts(): ...
+        for event in comms.drain_peer_events(): ...   # JOINED / VANISHED / STALE
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import StrEnum
+
+from swarmcore.bus import Bus, BusSample, LivelinessChange, QueueMode, Subscription
+from swarmcore.clock import Clock
+from swarmcore.logsetup import RateLimitedLog
+from swarmcore.wire import (
+    Channel,
+    DroneState,
+    DropReason,
+    Keys,
+    MissionCommand,
+    MissionStart,
+    PlanAck,
+    PlanOffer,
+    TargetAlert,
+    WireDecoder,
+    WireModel,
+    encode,
+)
+
+logger = logging.getLogger(__name__)
+
+
+class PeerEventKind(StrEnum):
+    JOINED = "joined"  # its liveliness token appeared
+    VANISHED = "vanished"  # its liveliness token went away (closed, killed, lease expired)
+    STALE = "stale"  # no fresh state for `stale_after_s`
+
+
+@dataclass(frozen=True, slots=True)
+class PeerEvent:
+    drone_id: int
+    kind: PeerEventKind
+    t_s: float  # local clock time it was noticed
+    last_state: DroneState | None  # the last state received from it, if any
+
+
+@dataclass(frozen=True, slots=True)
+class _PeerRecord:
+    state: DroneState
+    received_s: float
+
+
+class DroneComms:
+    """One drone's view of the swarm bus. Decoding and bookkeeping run on the event loop."""
+
+    def __init__(
+        self,
+        bus: Bus,
+        keys: Keys,
+        drone_id: int,
+        clock: Clock,
+        *,
+        stale_after_s: float = 2.0,
+        state_rate_hz: float = 10.0,
+        inbox_size: int = 256,
+    ) -> None:
+        if not stale_after_s > 0.0 or not state_rate_hz > 0.0:
+            raise ValueError("stale_after_s and state_rate_hz must be positive")
+        self.bus = bus
+        self.keys = keys
+        self.drone_id = drone_id
+        self.clock = clock
+        self.stale_after_s = stale_after_s
+        self.state_rate_hz = state_rate_hz
+        self._inbox_size = inbox_size
+        self._decoder = WireDecoder(keys)
+        self._extra_drops: Counter[str] = Counter()
+        self._log = RateLimitedLog(logger)
+        self._log_lock = threading.Lock()
+        self._peers: dict[int, _PeerRecord] = {}
+        self._last_seq: dict[int, int] = {}
+        self._alive: set[int] = set()
+        self._alerts: list[TargetAlert] = []
+        self._commands: list[MissionStart | MissionCommand] = []
+        self._plans: list[PlanOffer] = []
+        self._events: list[PeerEvent] = []
+        self._seq = 0
+        self._subscriptions: list[Subscription[WireModel]] = []
+        self.received_states = 0
+
+    # -- out -----------------------------------------------------------------------------
+
+    def _next_seq(self) -> int:
+        self._seq += 1
+        return self._seq
+
+    def _stamp(self, message: WireModel) -> WireModel:
+        return message.model_copy(
+            update={"sender": self.drone_id, "seq": self._next_seq(), "t_s": self.clock.now_s()}
+        )
+
+    def publish_state(self, state: DroneState) -> None:
+        """Publish this drone's state; sender, seq and time are filled in here."""
+        self.bus.put(self.keys.drone(self.drone_id, Channel.STATE), encode(self._stamp(state)))
+
+    def publish_alert(self, alert: TargetAlert) -> None:
+        """Publish a target alert; sender, seq and time are filled in here."""
+        self.bus.put(self.keys.drone(self.drone_id, Channel.ALERT), encode(self._stamp(alert)))
+
+    def publish_plan_ack(self, digest: str, accepted: bool, reason: str = "") -> None:
+        ack = PlanAck(
+            sender=self.drone_id, t_s=0.0, digest=digest, accepted=accepted, reason=reason
+        )
+        self.bus.put(self.keys.drone(self.drone_id, Channel.PLAN_ACK), encode(self._stamp(ack)))
+
+    async def run_state_publisher(self, source: Callable[[], DroneState | None]) -> None:
+        """Publish `source()` every 1 / state_rate_hz of clock time (skipped while it is None)."""
+        period_s = 1.0 / self.state_rate_hz
+        next_s = self.clock.now_s()
+        while True:
+            state = source()
+            if state is not None:
+                self.publish_state(state)
+            next_s += period_s
+            now_s = self.clock.now_s()
+            if next_s < now_s:  # fell behind: do not burst to catch up
+                next_s = now_s
+            await self.clock.sleep(next_s - now_s)
+
+    # -- in ------------------------------------------------------------------------------
+
+    async def run(self) -> None:
+        """Declare this drone's token, subscribe, and process what arrives until cancelled."""
+        self.bus.declare_token(self.keys.alive(self.drone_id))
+        states = self.bus.subscribe_decoded(
+            self.keys.all_drones(Channel.STATE), self._decode, QueueMode.LATEST, self._inbox_size
+        )
+        fifo_keys = [
+            self.keys.all_drones(Channel.ALERT),
+            self.keys.drone(self.drone_id, Channel.CMD),
+            self.keys.broadcast_cmd,
+            self.keys.drone(self.drone_id, Channel.PLAN),
+        ]
+        fifos = [
+            self.bus.subscribe_decoded(k, self._decode, QueueMode.FIFO, self._inbox_size)
+            for k in fifo_keys
+        ]
+        self._subscriptions = [states, *fifos]
+        alive = self.bus.subscribe_liveliness(self.keys.all_alive, history=True)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                for subscription in self._subscriptions:
+                    tg.create_task(self._consume(subscription))
+                tg.create_task(self._consume_liveliness(alive))
+        finally:
+            for subscription in self._subscriptions:
+                subscription.close()
+            alive.close()
+
+    def _decode(self, sample: BusSample) -> WireModel | None:
+        """Runs on zenoh's threads: bad messages are dropped here and never take a queue slot."""
+        if sample.deleted:
+            return None
+        message = self._decoder.decode(sample.key, sample.payload)
+        if message is None:
+            self._log_drops()
+        return message
+
+    async def _consume(self, subscription: Subscription[WireModel]) -> None:
+        async for message in subscription:
+            self.dispatch(message)
+
+    async def _consume_liveliness(self, subscription: Subscription[LivelinessChange]) -> None:
+        async for change in subscription:
+            self.handle_liveliness(change.key, change.alive)
+
+    def handle(self, key: str, payload: bytes) -> None:
+        """Decode and file one received payload, as a subscription does."""
+        message = self._decode(BusSample(key, payload))
+        if message is not None:
+            self.dispatch(message)
+
+    def dispatch(self, message: WireModel) -> None:
+        """File one decoded message (runs on the event loop)."""
+        if message.sender == self.drone_id:
+            return  # our own publication, delivered back by zenoh
+        if isinstance(message, DroneState):
+            self._on_state(message)
+        elif isinstance(message, TargetAlert):
+            self._alerts.append(message)
+        elif isinstance(message, MissionStart | MissionCommand):
+            self._commands.append(message)
+        elif isinstance(message, PlanOffer):
+            self._plans.append(message)
+
+    def _on_state(self, state: DroneState) -> None:
+        last = self._last_seq.get(state.sender)
+        if last is not None and state.seq <= last:
+            self._extra_drops[DropReason.STALE_SEQ.value] += 1
+            return
+        self._last_seq[state.sender] = state.seq
+        self._peers[state.sender] = _PeerRecord(state, self.clock.now_s())
+        self.received_states += 1
+
+    def handle_liveliness(self, key: str, alive: bool) -> None:
+        drone_id = self.keys.parse_alive(key)
+        if drone_id is None or drone_id == self.drone_id:
+            return
+        now_s = self.clock.now_s()
+        if alive:
+            if drone_id not in self._alive:
+                self._alive.add(drone_id)
+                self._events.append(PeerEvent(drone_id, PeerEventKind.JOINED, now_s, None))
+            return
+        self._alive.discard(drone_id)
+        record = self._peers.pop(drone_id, None)
+        self._last_seq.pop(drone_id, None)  # a restarted peer counts its seq from zero again
+        last_state = record.state if record else None
+        self._events.append(PeerEvent(drone_id, PeerEventKind.VANISHED, now_s, last_state))
+        logger.warning("drone %d: teammate %d vanished (liveliness)", self.drone_id, drone_id)
+
+    def _log_drops(self) -> None:
+        with self._log_lock:
+            self._log.warning(
+                "drops",
+                self.clock.now_s(),
+                "drone %d: dropped bad swarm messages, totals by reason: %s",
+                self.drone_id,
+                dict(self._decoder.drops),
+            )
+
+    # -- views for the control tick -------------------------------------------------------
+
+    def _expire(self) -> None:
+        now_s = self.clock.now_s()
+        for drone_id, record in list(self._peers.items()):
+            if now_s - record.received_s > self.stale_after_s:
+                del self._peers[drone_id]
+                self._last_seq.pop(drone_id, None)
+                self._events.append(PeerEvent(drone_id, PeerEventKind.STALE, now_s, record.state))
+                logger.warning("drone %d: teammate %d stale", self.drone_id, drone_id)
+
+    def peers(self) -> dict[int, DroneState]:
+        """Each teammate's latest state received within `stale_after_s`."""
+        self._expire()
+        return {drone_id: record.state for drone_id, record in self._peers.items()}
+
+    def peer_age_s(self, drone_id: int) -> float | None:
+        record = self._peers.get(drone_id)
+        return None if record is None else self.clock.now_s() - record.received_s
+
+    @property
+    def alive_peers(self) -> frozenset[int]:
+        """Teammates whose liveliness token is present."""
+        return frozenset(self._alive)
+
+    def drain_alerts(self) -> list[TargetAlert]:
+        alerts, self._alerts = self._alerts, []
+        return alerts
+
+    def drain_commands(self) -> list[MissionStart | MissionCommand]:
+        commands, self._commands = self._commands, []
+        return commands
+
+    def drain_plan_offers(self) -> list[PlanOffer]:
+        plans, self._plans = self._plans, []
+        return plans
+
+    def drain_peer_events(self) -> list[PeerEvent]:
+        """Teammates that joined, vanished or went stale since the last call."""
+        self._expire()
+        events, self._events = self._events, []
+        return events
+
+    @property
+    def drops(self) -> Counter[str]:
+        """Messages dropped so far, by `DropReason` value (decoder, stale seq, full queues)."""
+        total = self._decoder.drops + self._extra_drops
+        overflow = sum(s.dropped for s in self._subscriptions)
+        if overflow:
+            total[DropReason.QUEUE_FULL.value] += overflow
+        return total
+
+    @property
+    def accepted(self) -> int:
+        return self._decoder.accepted

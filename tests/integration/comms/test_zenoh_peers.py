@@ -1,0 +1,278 @@
+"""Real zenoh sessions on loopback (multicast scouting off): a drone's comms in this process and
+a teammate's in a separate process."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+
+import pytest
+
+from companion.comms import DroneComms, PeerEventKind
+from swarmcore.bus import Bus, BusConfig
+from swarmcore.clock import ScaledClock
+from swarmcore.wire import (
+    AlertKind,
+    Channel,
+    DroneState,
+    DropReason,
+    Keys,
+    Phase,
+    TargetAlert,
+    encode,
+    make_target_id,
+)
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parents[3]
+MISSION = "itest"
+KEYS = Keys(MISSION)
+
+
+def ep(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+async def wait_until(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        await asyncio.sleep(0.02)
+
+
+class PeerProcess:
+    """tests/integration/comms/peer_proc.py as a child process, driven over stdin/stdout."""
+
+    def __init__(self, proc: asyncio.subprocess.Process) -> None:
+        self.proc = proc
+        self.alerts: list[dict[str, object]] = []
+
+    async def line(self, prefix: str, timeout_s: float = 10.0) -> str:
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(f"peer printed no {prefix!r} line in {timeout_s} s")
+            raw = await asyncio.wait_for(self.proc.stdout.readline(), remaining)
+            if not raw:
+                raise AssertionError(f"peer exited (rc {self.proc.returncode}) before {prefix!r}")
+            text = raw.decode().strip()
+            if text.startswith("alert "):
+                self.alerts.append(json.loads(text[len("alert ") :]))
+            if text.split(" ", 1)[0] == prefix:
+                return text[len(prefix) :].strip()
+
+    async def send(self, command: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(command.encode() + b"\n")
+        await self.proc.stdin.drain()
+
+    async def report(self) -> dict[str, object]:
+        await self.send("report")
+        report: dict[str, object] = json.loads(await self.line("report"))
+        return report
+
+
+@contextlib.asynccontextmanager
+async def peer_process(drone_id: int, listen: str, connect: str) -> AsyncIterator[PeerProcess]:
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        "-m",
+        "tests.integration.comms.peer_proc",
+        "--id",
+        str(drone_id),
+        "--mission",
+        MISSION,
+        "--listen",
+        listen,
+        "--connect",
+        connect,
+        cwd=ROOT,
+        stdin=asyncio.subprocess.PIPE,
+        stdout=asyncio.subprocess.PIPE,
+        env={**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + str(ROOT)},
+    )
+    peer = PeerProcess(proc)
+    try:
+        await peer.line("ready", timeout_s=30.0)
+        yield peer
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+        await proc.wait()
+
+
+@contextlib.asynccontextmanager
+async def local_drone(listen: str, drone_id: int = 1) -> AsyncIterator[DroneComms]:
+    """Drone `drone_id`'s comms on a session of this process, publishing its state at 20 Hz."""
+    clock = ScaledClock()
+    async with Bus.open(BusConfig(listen=[listen])) as bus:
+        comms = DroneComms(bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=1.0)
+
+        def my_state() -> DroneState:
+            return DroneState(
+                sender=drone_id,
+                t_s=0.0,
+                x_m=0.0,
+                y_m=0.0,
+                z_m=20.0,
+                yaw_rad=0.0,
+                vx_m_s=0.0,
+                vy_m_s=0.0,
+                vz_m_s=0.0,
+                phase=Phase.PATROL,
+                battery_frac=1.0,
+            )
+
+        tasks = [
+            asyncio.create_task(comms.run()),
+            asyncio.create_task(comms.run_state_publisher(my_state)),
+        ]
+        try:
+            yield comms
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+
+async def test_two_peers_see_each_other_and_exchange_alerts(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
+    async with local_drone(ep(port_1)) as me, peer_process(2, ep(port_2), ep(port_1)) as peer:
+        await wait_until(lambda: 2 in me.peers(), 10.0, "drone 2's state")
+        first_seq = me.peers()[2].seq
+        await wait_until(lambda: me.peers()[2].seq > first_seq + 5, 5.0, "a stream of states")
+        assert 2 in me.alive_peers
+        assert me.peers()[2].x_m == 20.0 and me.peers()[2].phase is Phase.PATROL
+        report = await peer.report()
+        assert "1" in report["peers"]  # type: ignore[operator]
+        assert 1 in report["alive"]  # type: ignore[operator]
+
+        # an alert from the other process reaches this one ...
+        await peer.send("alert")
+        received: list[TargetAlert] = []
+        await wait_until(lambda: bool(received.extend(me.drain_alerts()) or received), 5.0, "alert")
+        assert received[0].kind is AlertKind.CONFIRMED and received[0].detector == 2
+        assert received[0].target_id == make_target_id(2, 1)
+        # ... and one from this process reaches the other
+        me.publish_alert(
+            TargetAlert(
+                sender=1,
+                t_s=0.0,
+                kind=AlertKind.IDENTIFIED,
+                target_id=make_target_id(2, 1),
+                x_m=26.0,
+                y_m=72.0,
+                confidence=1.0,
+                detector=2,
+            )
+        )
+        await peer.line("alert")
+        assert peer.alerts[-1]["kind"] == "identified" and peer.alerts[-1]["sender"] == 1
+        assert not me.drops
+
+
+async def test_killed_peer_is_seen_vanishing_through_liveliness(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
+    async with local_drone(ep(port_1)) as me, peer_process(2, ep(port_2), ep(port_1)) as peer:
+        await wait_until(lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0, "drone 2")
+        me.drain_peer_events()
+        peer.proc.kill()  # SIGKILL: no goodbye from its session
+        killed_at = time.monotonic()
+        await wait_until(lambda: 2 not in me.alive_peers, 5.0, "liveliness to report drone 2 gone")
+        noticed_after_s = time.monotonic() - killed_at
+        events = me.drain_peer_events()
+        vanished = [e for e in events if e.kind is PeerEventKind.VANISHED]
+        assert [e.drone_id for e in vanished] == [2]
+        assert vanished[0].last_state is not None and vanished[0].last_state.sender == 2
+        assert 2 not in me.peers()
+        # far sooner than the 1 s staleness or the 10 s lease: the closed link tells
+        assert noticed_after_s < 1.0
+
+
+@pytest.mark.slow
+async def test_malformed_burst_is_dropped_and_counted_while_valid_traffic_flows(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    port_1, port_2, port_3 = (unused_tcp_port_factory() for _ in range(3))
+    async with (
+        local_drone(ep(port_1)) as me,
+        peer_process(2, ep(port_2), ep(port_1)) as peer,
+        Bus.open(BusConfig(listen=[ep(port_3)], connect=[ep(port_1), ep(port_2)])) as attacker,
+    ):
+        await wait_until(lambda: 2 in me.peers(), 10.0, "drone 2's state")
+        seq_before = me.peers()[2].seq
+        valid = json.loads(encode(me.peers()[2]))
+        burst: list[tuple[str, bytes, DropReason]] = []
+        state_key_2, state_key_7 = KEYS.drone(2, Channel.STATE), KEYS.drone(7, Channel.STATE)
+        for i in range(50):
+            burst.append((state_key_7, os.urandom(40 + i), DropReason.NOT_JSON))
+            burst.append(
+                (state_key_7, json.dumps({"v": 1, "type": "state"}).encode(), DropReason.BAD_SCHEMA)
+            )
+            burst.append(
+                (
+                    state_key_7,
+                    json.dumps({**valid, "sender": 7, "x_m": math.nan}).encode(),
+                    DropReason.NON_FINITE,
+                )
+            )
+            # drone 2 impersonated from another node: claims sender 3 on drone 2's key...
+            burst.append(
+                (
+                    state_key_2,
+                    json.dumps({**valid, "sender": 3}).encode(),
+                    DropReason.SPOOFED_SENDER,
+                )
+            )
+            # ... and drone 2's identity on drone 7's key
+            burst.append(
+                (
+                    state_key_7,
+                    json.dumps({**valid, "seq": 10**9}).encode(),
+                    DropReason.SPOOFED_SENDER,
+                )
+            )
+            burst.append(
+                (
+                    KEYS.drone(2, Channel.ALERT),
+                    json.dumps({**valid}).encode(),
+                    DropReason.WRONG_CHANNEL,
+                )
+            )
+        # wait until the attacker is connected to both drones so the burst is not lost
+        await wait_until(lambda: len(attacker.peers()) >= 2, 10.0, "the attacker to connect")
+        for key, payload, _ in burst:
+            attacker.put(key, payload)
+        expected = {
+            reason.value: sum(1 for _, _, r in burst if r is reason) for reason in DropReason
+        }
+        expected = {k: v for k, v in expected.items() if v}
+        # every sample is decoded as it arrives (before any queue), so every one is counted
+        await wait_until(lambda: dict(me.drops) == expected, 10.0, "the whole burst counted")
+        await wait_until(lambda: me.peers()[2].seq > seq_before + 20, 10.0, "valid states")
+        assert 7 not in me.peers() and 3 not in me.peers()
+        assert me.peers()[2].x_m == 20.0  # the spoofed copies never replaced drone 2's state
+        assert not me.drain_alerts()
+        # the teammate process got the burst too (bar its own key's spoofs), and flies on
+        for _ in range(100):
+            report = await peer.report()
+            drops_2: dict[str, int] = report["drops"]  # type: ignore[assignment]
+            if drops_2 == expected:
+                break
+            await asyncio.sleep(0.05)
+        assert drops_2 == expected
+        assert "1" in report["peers"]  # type: ignore[operator]
