@@ -1,1 +1,68 @@
-"""NSB tasks, the null-space composer, the supervisor and the limits: pure functions, no I/O."""
+"""NSB tasks, the null-space composer, the supervisor and the limits: pure functions, no I/O.
+
+Use:
+    from companion.control import Controller, Snapshot, OwnState, Objective, Reference
+    ctl = Controller()
+    out = ctl.step(Snapshot(t_s, drone_id, OwnState(x, y, z, yaw, vx, vy, vz),
+                            Objective.track(Reference(wx, wy, wz, wvx, wvy, wvz)), neighbours))
+    out.command  # VelocityCommand (ENU m/s, rad/s), within snapshot.limits, always finite
+See docs/controller.md.
+"""
+
+from companion.control.controller import Controller, ControllerState, control_step
+from companion.control.errors import ControlConfigError
+from companion.control.fence import Geofence, PolygonArea
+from companion.control.formation import (
+    CameraView,
+    RingViewReport,
+    default_ring_radius_m,
+    ring_views_clear,
+)
+from companion.control.params import Composition, ControllerParams
+from companion.control.references import orbit_reference
+from companion.control.types import (
+    ZERO_COMMAND,
+    ControlMode,
+    ControlOutput,
+    Diagnostics,
+    Neighbour,
+    Objective,
+    OwnState,
+    Reference,
+    RingSpec,
+    Snapshot,
+    Target,
+    TaskReport,
+    VehicleLimits,
+    VelocityCommand,
+)
+
+__all__ = [
+    "ZERO_COMMAND",
+    "CameraView",
+    "Composition",
+    "ControlConfigError",
+    "ControlMode",
+    "ControlOutput",
+    "Controller",
+    "ControllerParams",
+    "ControllerState",
+    "Diagnostics",
+    "Geofence",
+    "Neighbour",
+    "Objective",
+    "OwnState",
+    "PolygonArea",
+    "Reference",
+    "RingSpec",
+    "RingViewReport",
+    "Snapshot",
+    "Target",
+    "TaskReport",
+    "VehicleLimits",
+    "VelocityCommand",
+    "control_step",
+    "default_ring_radius_m",
+    "orbit_reference",
+    "ring_views_clear",
+]

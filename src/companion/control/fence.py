@@ -61,34 +61,39 @@ class PolygonArea:
 
         The gradient points into the polygon. On the boundary itself it is the edge's inward normal.
         """
-        best_d2 = math.inf
-        best = (0.0, 0.0, 0.0, 0.0)  # closest point, and the edge direction for the on-edge case
+        return self.nearest_edges(x_m, y_m, 1)[0]
+
+    def nearest_edges(
+        self, x_m: float, y_m: float, count: int = 2
+    ) -> list[tuple[float, float, float]]:
+        """The `count` nearest edges as (d, gx, gy), nearest first, d signed (positive inside).
+
+        For each edge, d is the distance to that segment with the polygon's inside/outside sign,
+        and (gx, gy) its gradient (a unit vector into the polygon). For the nearest edge, d is
+        the signed distance to the polygon boundary.
+        """
         inside = False
+        found: list[tuple[float, float, float, float, float]] = []
         for ax, ay, dx, dy, len2 in self._edges:
             # crossing-number test (ray towards +x)
             by = ay + dy
-            if (ay > y_m) != (by > y_m):
-                x_cross = ax + (y_m - ay) * dx / dy
-                if x_m < x_cross:
-                    inside = not inside
+            if (ay > y_m) != (by > y_m) and x_m < ax + (y_m - ay) * dx / dy:
+                inside = not inside
             t = ((x_m - ax) * dx + (y_m - ay) * dy) / len2
             t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-            cx, cy = ax + t * dx, ay + t * dy
-            ex, ey = x_m - cx, y_m - cy
-            d2 = ex * ex + ey * ey
-            if d2 < best_d2:
-                best_d2 = d2
-                best = (cx, cy, dx, dy)
-        d = math.sqrt(best_d2)
-        cx, cy, dx, dy = best
-        if d > 1e-9:
-            gx, gy = (x_m - cx) / d, (y_m - cy) / d
-            if not inside:
-                gx, gy = -gx, -gy
-        else:  # on the boundary: inward normal of a CCW edge is the direction rotated +90 deg
-            norm = math.hypot(dx, dy)
-            gx, gy = -dy / norm, dx / norm
-        return (d if inside else -d), gx, gy
+            ex, ey = x_m - (ax + t * dx), y_m - (ay + t * dy)
+            found.append((ex * ex + ey * ey, ex, ey, dx, dy))
+        found.sort(key=lambda item: item[0])
+        sign = 1.0 if inside else -1.0
+        rows = []
+        for d2, ex, ey, dx, dy in found[:count]:
+            d = math.sqrt(d2)
+            if d > 1e-9:
+                rows.append((sign * d, sign * ex / d, sign * ey / d))
+            else:  # on the boundary: inward normal of a CCW edge is the direction rotated +90 deg
+                norm = math.hypot(dx, dy)
+                rows.append((0.0, -dy / norm, dx / norm))
+        return rows
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,120 @@
+"""The controller: snapshot in, bounded finite velocity command and diagnostics out.
+
+`control_step(snapshot, params, state)` is a pure function; `Controller` wraps it and keeps the
+one piece of memory the supervisor needs between ticks (which neighbours are engaged, for the
+hysteresis) and the fault counter. The control loop never dies here: a non-finite input, or any
+exception while computing, gives the zero command (hover in place) and a counted fault.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+from companion.control.composer import compose, saturate
+from companion.control.params import ControllerParams
+from companion.control.supervisor import NonFiniteInput, build_stack
+from companion.control.types import (
+    ZERO_COMMAND,
+    ControlOutput,
+    Diagnostics,
+    Snapshot,
+    TaskReport,
+    VelocityCommand,
+)
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerState:
+    """What the controller carries from one tick to the next."""
+
+    engaged_ids: frozenset[int] = frozenset()
+    fault_count: int = 0
+
+
+def _own_finite(snap: Snapshot) -> bool:
+    o = snap.own
+    return math.isfinite(
+        snap.t_s + o.x_m + o.y_m + o.z_m + o.yaw_rad + o.vx_m_s + o.vy_m_s + o.vz_m_s
+    )
+
+
+def _fault(
+    snap: Snapshot, state: ControllerState, reason: str
+) -> tuple[ControlOutput, ControllerState]:
+    count = state.fault_count + 1
+    diagnostics = Diagnostics(
+        t_s=snap.t_s,
+        mode=snap.objective.mode,
+        tasks=(),
+        command=ZERO_COMMAND,
+        saturated=False,
+        collision_ids=(),
+        faults=(reason,),
+        fault_count=count,
+    )
+    return ControlOutput(ZERO_COMMAND, None, diagnostics), ControllerState(state.engaged_ids, count)
+
+
+def control_step(
+    snap: Snapshot, params: ControllerParams, state: ControllerState
+) -> tuple[ControlOutput, ControllerState]:
+    """One tick: the command for `snap` and the state for the next tick."""
+    try:
+        if not _own_finite(snap):
+            return _fault(snap, state, "non-finite input: own state or time")
+        stack = build_stack(snap, params, state.engaged_ids)
+        own = snap.own
+        p = (own.x_m, own.y_m, own.z_m, own.yaw_rad)
+        terms = [task.term(p) for task in stack.tasks]
+        composed = compose(terms, params.composition, params.damping_threshold)
+        u, scales = saturate(composed.contributions, snap.limits)
+        if not math.isfinite(u[0] + u[1] + u[2] + u[3]):
+            return _fault(snap, state, "non-finite output")
+    except NonFiniteInput as exc:
+        return _fault(snap, state, f"non-finite input: {exc}")
+    except Exception as exc:  # the control loop must not die on a bad tick
+        logger.exception("drone %d: controller failed at t=%.3f s", snap.drone_id, snap.t_s)
+        return _fault(snap, state, f"internal error: {type(exc).__name__}: {exc}")
+    command = VelocityCommand(u[0], u[1], u[2], u[3])
+    reports = tuple(
+        TaskReport(term.name, len(term.jacobian), term.error, term.activation, scale)
+        for term, scale in zip(terms, scales, strict=True)
+    )
+    diagnostics = Diagnostics(
+        t_s=snap.t_s,
+        mode=snap.objective.mode,
+        tasks=reports,
+        command=command,
+        saturated=any(scale < 1.0 for scale in scales),
+        collision_ids=stack.collision_ids,
+        faults=(),
+        fault_count=state.fault_count,
+    )
+    output = ControlOutput(command, stack.gimbal_pitch_rad, diagnostics)
+    return output, ControllerState(stack.engaged_ids, state.fault_count)
+
+
+class Controller:
+    """One drone's controller: call `step` once per control tick."""
+
+    def __init__(self, params: ControllerParams | None = None) -> None:
+        self.params = params or ControllerParams()
+        self.state = ControllerState()
+        self._fault_kinds_logged: set[str] = set()
+
+    @property
+    def fault_count(self) -> int:
+        return self.state.fault_count
+
+    def step(self, snap: Snapshot) -> ControlOutput:
+        output, self.state = control_step(snap, self.params, self.state)
+        for fault in output.diagnostics.faults:
+            kind = fault.split(":")[0]
+            if kind not in self._fault_kinds_logged:  # once per kind; the count is in diagnostics
+                self._fault_kinds_logged.add(kind)
+                logger.warning("drone %d: %s (zero command sent)", snap.drone_id, fault)
+        return output

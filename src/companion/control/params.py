@@ -1,0 +1,81 @@
+"""Controller gains and thresholds, each with its unit. Built once; validated when built."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, fields
+
+from companion.control.errors import ControlConfigError
+
+
+class Composition(enum.Enum):
+    """How lower tasks are projected out of the way of higher ones."""
+
+    STRICT = "strict"
+    """Null space of the stacked Jacobians of all higher tasks (Antonelli 2008): strict priority."""
+    PAPER_EQ7 = "paper_eq7"
+    """The paper's eq. (7): product of each higher task's own projector. Strict only for 2 tasks."""
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerParams:
+    """Gains (1/s: a task error decays as exp(-gain t) when the task acts alone), distances (m)."""
+
+    # guided navigation
+    k_position_1_s: float = 1.0
+    """Position feedback gain: v = w_dot + k (w - p)."""
+    k_yaw_1_s: float = 1.5
+    """Yaw feedback gain (yaw and camera-pointing tasks)."""
+    heading_min_speed_m_s: float = 0.5
+    """TRACK without a yaw reference faces along w_dot only above this speed."""
+    goto_cruise_speed_m_s: float = 5.0
+    """GOTO speed when the objective gives none."""
+
+    # collision avoidance
+    sigma_ca_m: float = 10.0
+    """Activation distance sigma_CA; also the desired separation d_s the push restores."""
+    k_ca_1_s: float = 2.0
+    """Push gain lambda: desired separation rate lambda (sigma_CA - sigma) when fully active."""
+    ca_ramp_m: float = 1.5
+    """Smooth activation: 0 at sigma_CA, 1 at sigma_CA - ca_ramp_m (smoothstep in between)."""
+    ca_release_m: float = 1.0
+    """Hysteresis: a neighbour leaves the stack only beyond sigma_CA + ca_release_m."""
+    neighbour_radius_m: float = 30.0
+    """Neighbours farther than this are not looked at beyond one distance test (bounded cost)."""
+
+    # camera and ring
+    k_ring_radius_1_s: float = 0.8
+    k_ring_altitude_1_s: float = 1.0
+    k_ring_spacing_1_s: float = 0.4
+    """Cyclic pursuit gain on the bearing gaps: theta_dot = omega + k (gap_ahead - gap_behind)/2."""
+    ring_capture_radius_factor: float = 4.0
+    """RingSpec.member_ids None: neighbours within this many ring radii of the target are in."""
+
+    # keep-in / keep-out
+    fence_margin_m: float = 5.0
+    """Fence tasks are active within this distance of a boundary (full authority at half of it)."""
+    fence_margin_z_m: float = 2.0
+    """The same for the altitude band."""
+    k_fence_1_s: float = 1.0
+    """Push back towards the margin: desired distance rate k (margin - d)."""
+
+    # composition
+    composition: Composition = Composition.STRICT
+    damping_threshold: float = 0.1
+    """Variable damping (Chiaverini 1997): a normalized pivot s below this is damped, the damping
+    lambda^2 = threshold^2 (1 - (s/threshold)^2), so the projector fades as (s/threshold)^2."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not (math.isfinite(value) and value > 0.0):
+                raise ControlConfigError("ControllerParams", f"{f.name} must be > 0, got {value}")
+        if self.damping_threshold >= 1.0:
+            raise ControlConfigError("ControllerParams", "damping_threshold must be < 1")
+        if self.neighbour_radius_m < self.sigma_ca_m + self.ca_release_m:
+            raise ControlConfigError(
+                "ControllerParams", "neighbour_radius_m must cover sigma_ca_m + ca_release_m"
+            )
+        if self.ca_ramp_m >= self.sigma_ca_m:
+            raise ControlConfigError("ControllerParams", "ca_ramp_m must be < sigma_ca_m")

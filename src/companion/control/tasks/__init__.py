@@ -1,0 +1,1 @@
+"""The NSB tasks: each states its dimension, value, Jacobian and desired rate."""
