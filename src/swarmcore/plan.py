@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import bisect
 import hashlib
+import itertools
 import json
 import logging
 import math
@@ -225,9 +226,7 @@ class Trajectory(_Model):
 
     def length_m(self) -> float:
         """Length of the path in space (turns on the spot add nothing)."""
-        return sum(
-            math.dist(a[1:4], b[1:4]) for a, b in zip(self.knots, self.knots[1:], strict=False)
-        )
+        return sum(math.dist(a[1:4], b[1:4]) for a, b in itertools.pairwise(self.knots))
 
 
 def _segment_sample(k0: Knot, k1: Knot, t_s: float) -> tuple[Pose, PoseRate]:

@@ -1,0 +1,285 @@
+"""The mission area from GeoJSON (RFC 7946: WGS84 longitude, latitude), checked and made local.
+
+Accepted: a Polygon, a MultiPolygon, a Feature holding one, or a FeatureCollection of them.
+- Polygon and MultiPolygon features are the area (their union); their holes are not flown over.
+- A feature whose properties have `"no_fly": true` is a no-fly zone: it is taken out of the area
+  and never flown over, even in transit.
+- Point features are drone start points; `"drone": <MAVLink system id>` in their properties says
+  which drone starts there (otherwise drones 1..N in the order of the points).
+
+Every problem is a `PlanError` whose message says what is wrong and whose `feature` says where
+(`features[2].geometry.coordinates[0][5]`, a lon/lat for a self-intersection).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import shapely
+from shapely.geometry import Polygon
+
+from groundstation.planning.routing import Point
+from swarmcore.errors import ConfigError, PlanError
+from swarmcore.geodesy import MAX_TANGENT_PLANE_RADIUS_M, GeoPoint, LocalTangentPlane
+
+logger = logging.getLogger(__name__)
+
+NO_FLY_PROPERTY = "no_fly"
+DRONE_PROPERTY = "drone"
+
+LonLat = tuple[float, float]
+Ring = list[LonLat]
+
+
+@dataclass(slots=True)
+class GeoArea:
+    """The area as read (lon/lat), before it is made local."""
+
+    areas: list[tuple[str, list[Ring]]] = field(default_factory=list)
+    """(where, [exterior, hole, ...]) per polygon of the area."""
+    no_fly: list[tuple[str, list[Ring]]] = field(default_factory=list)
+    starts: list[tuple[str, LonLat, int | None]] = field(default_factory=list)
+
+
+@dataclass(frozen=True, slots=True)
+class LocalArea:
+    """The area in the mission ENU frame about `origin`."""
+
+    origin: GeoPoint
+    plane: LocalTangentPlane
+    area: Polygon
+    """Union of the area polygons (holes included as holes)."""
+    no_fly: list[Polygon]
+    starts: list[Point]
+    start_sysids: list[int | None]
+
+
+def read_geojson(path: str | Path) -> GeoArea:
+    """Parse and check a GeoJSON file (see the module docstring)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PlanError(f"cannot read the area file: {exc.strerror or exc}", str(path)) from None
+    except UnicodeDecodeError:
+        raise PlanError("the area file is not UTF-8 text, so not GeoJSON", str(path)) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlanError(
+            f"not GeoJSON: invalid JSON ({exc.msg})", f"{path}:{exc.lineno}:{exc.colno}"
+        ) from None
+    return parse_geojson(data, str(path))
+
+
+def parse_geojson(data: Any, source: str = "<geojson>") -> GeoArea:
+    """Check a decoded GeoJSON object; PlanError naming what and where on any problem."""
+    out = GeoArea()
+    if not isinstance(data, dict) or not isinstance(data.get("type"), str):
+        raise PlanError("not GeoJSON: expected an object with a 'type'", source)
+    kind = data["type"]
+    if kind == "FeatureCollection":
+        features = data.get("features")
+        if not isinstance(features, list):
+            raise PlanError("FeatureCollection without a 'features' list", source)
+        for i, feat in enumerate(features):
+            _feature(feat, f"{source}: features[{i}]", out)
+    elif kind == "Feature":
+        _feature(data, f"{source}: feature", out)
+    elif kind in ("Polygon", "MultiPolygon"):
+        _geometry(data, f"{source}: geometry", False, out)
+    else:
+        raise PlanError(
+            f"wrong GeoJSON type {kind!r}: expected Polygon, MultiPolygon, Feature or "
+            "FeatureCollection",
+            source,
+        )
+    if not out.areas:
+        raise PlanError("no area: the GeoJSON holds no Polygon or MultiPolygon to fly over", source)
+    return out
+
+
+def _feature(feat: Any, where: str, out: GeoArea) -> None:
+    if not isinstance(feat, dict) or feat.get("type") != "Feature":
+        raise PlanError("expected a Feature", where)
+    props = feat.get("properties") or {}
+    if not isinstance(props, dict):
+        raise PlanError("properties must be an object", where)
+    no_fly = props.get(NO_FLY_PROPERTY, False)
+    if not isinstance(no_fly, bool):
+        raise PlanError(f"property {NO_FLY_PROPERTY!r} must be true or false", where)
+    geom = feat.get("geometry")
+    if not isinstance(geom, dict):
+        raise PlanError("feature has no geometry", where)
+    if geom.get("type") == "Point":
+        if no_fly:
+            raise PlanError("a no-fly zone must be a Polygon or MultiPolygon, not a Point", where)
+        sysid = props.get(DRONE_PROPERTY)
+        if sysid is not None and (
+            isinstance(sysid, bool) or not isinstance(sysid, int) or not 1 <= sysid <= 255
+        ):
+            raise PlanError(
+                f"property {DRONE_PROPERTY!r} must be a MAVLink system id 1..255", where
+            )
+        lon_lat = _position(geom.get("coordinates"), f"{where}.geometry.coordinates")
+        out.starts.append((where, lon_lat, sysid))
+        return
+    _geometry(geom, f"{where}.geometry", no_fly, out)
+
+
+def _geometry(geom: dict[str, Any], where: str, no_fly: bool, out: GeoArea) -> None:
+    kind = geom.get("type")
+    coords = geom.get("coordinates")
+    target = out.no_fly if no_fly else out.areas
+    if kind == "Polygon":
+        target.append((where, _polygon(coords, f"{where}.coordinates")))
+    elif kind == "MultiPolygon":
+        if not isinstance(coords, list) or not coords:
+            raise PlanError("MultiPolygon coordinates must be a non-empty list", where)
+        for j, poly in enumerate(coords):
+            target.append(
+                (f"{where}.coordinates[{j}]", _polygon(poly, f"{where}.coordinates[{j}]"))
+            )
+    else:
+        raise PlanError(
+            f"wrong geometry type {kind!r}: expected Polygon, MultiPolygon (or Point for a start)",
+            where,
+        )
+
+
+def _position(pos: Any, where: str) -> LonLat:
+    if (
+        not isinstance(pos, list)
+        or len(pos) < 2
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in pos)
+    ):
+        raise PlanError("a position must be [longitude, latitude] numbers", where)
+    lon, lat = float(pos[0]), float(pos[1])
+    if not (math.isfinite(lon) and math.isfinite(lat)):
+        raise PlanError("a position is not finite", where)
+    if not (-180.0 <= lon <= 180.0 and -90.0 <= lat <= 90.0):
+        if -90.0 <= lon <= 90.0 and -180.0 <= lat <= 180.0:
+            raise PlanError(
+                f"coordinates look swapped: [{pos[0]}, {pos[1]}] has latitude {lat} out of range; "
+                "GeoJSON positions are [longitude, latitude]",
+                where,
+            )
+        raise PlanError(f"position [{pos[0]}, {pos[1]}] is out of the WGS84 range", where)
+    return lon, lat
+
+
+def _polygon(rings: Any, where: str) -> list[Ring]:
+    if not isinstance(rings, list) or not rings:
+        raise PlanError("Polygon coordinates must be a non-empty list of rings", where)
+    out: list[Ring] = []
+    for r, ring in enumerate(rings):
+        rw = f"{where}[{r}]"
+        if not isinstance(ring, list):
+            raise PlanError("a ring must be a list of positions", rw)
+        pts = [_position(p, f"{rw}[{k}]") for k, p in enumerate(ring)]
+        if len(pts) < 4:
+            raise PlanError(f"a ring needs at least 4 positions (closed), has {len(pts)}", rw)
+        if pts[0] != pts[-1]:
+            raise PlanError(
+                f"ring is not closed: first position {list(pts[0])} differs from last "
+                f"{list(pts[-1])}",
+                rw,
+            )
+        out.append(pts)
+    poly = Polygon(out[0], out[1:])
+    reason = shapely.is_valid_reason(poly)
+    if reason != "Valid Geometry":
+        raise PlanError(_explain(reason), where)
+    if poly.area <= 0.0:
+        raise PlanError("polygon has no area", where)
+    return out
+
+
+_REASON = re.compile(r"^(?P<what>[^\[]+)\[(?P<x>[-0-9.eE+]+) (?P<y>[-0-9.eE+]+)\]")
+
+
+def _explain(reason: str) -> str:
+    m = _REASON.match(reason)
+    if not m:
+        return f"invalid polygon: {reason}"
+    what = m.group("what").strip().lower()
+    lon, lat = float(m.group("x")), float(m.group("y"))
+    if "self-intersection" in what:
+        what = "ring self-intersects"
+    return f"invalid polygon: {what} near lon {lon:.7f}, lat {lat:.7f}"
+
+
+def make_local(
+    geo: GeoArea,
+    origin: GeoPoint | None = None,
+    starts: list[GeoPoint] | None = None,
+) -> LocalArea:
+    """The area in a local tangent plane at `origin` (default: the centre of its bounds).
+
+    `starts` (from the command line) replace any start points in the GeoJSON.
+    """
+    all_pts = [p for _, rings in geo.areas for ring in rings for p in ring]
+    lons = [p[0] for p in all_pts]
+    lats = [p[1] for p in all_pts]
+    if max(lons) - min(lons) > 180.0:
+        raise PlanError("the area crosses the antimeridian; a local tangent plane cannot hold it")
+    if origin is None:
+        origin = GeoPoint(0.5 * (min(lats) + max(lats)), 0.5 * (min(lons) + max(lons)), 0.0)
+    plane = LocalTangentPlane(origin)
+
+    def local(where: str, lon_lat: LonLat) -> Point:
+        e, n, _ = plane.to_enu(GeoPoint(lon_lat[1], lon_lat[0], origin.alt_m))
+        if math.hypot(e, n) > MAX_TANGENT_PLANE_RADIUS_M:
+            raise PlanError(
+                f"too large for a local tangent plane: a point is {math.hypot(e, n) / 1000:.1f} km "
+                f"from the origin, more than {MAX_TANGENT_PLANE_RADIUS_M / 1000:.0f} km "
+                "(split the area, or plan it in a projected CRS)",
+                where,
+            )
+        return e, n
+
+    def poly(where: str, rings: list[Ring]) -> Polygon:
+        local_rings = [[local(where, p) for p in ring] for ring in rings]
+        return Polygon(local_rings[0], local_rings[1:])
+
+    area_polys = [poly(w, r) for w, r in geo.areas]
+    union = shapely.union_all(area_polys)
+    if isinstance(union, Polygon):
+        area = union
+    else:
+        parts = list(getattr(union, "geoms", []))
+        raise PlanError(
+            f"the area is in {len(parts)} separate parts; plan each part on its own",
+            ", ".join(w for w, _ in geo.areas),
+        )
+    no_fly = [poly(w, r) for w, r in geo.no_fly]
+    if starts is not None:
+        start_pts: list[Point] = []
+        for i, s in enumerate(starts):
+            start_pts.append(local(f"--starts point {i + 1}", (s.lon_deg, s.lat_deg)))
+        sysids: list[int | None] = [None] * len(start_pts)
+    else:
+        start_pts = [local(w, p) for w, p, _ in geo.starts]
+        sysids = [s for _, _, s in geo.starts]
+    return LocalArea(origin, plane, area, no_fly, start_pts, sysids)
+
+
+def parse_starts(text: str) -> list[GeoPoint]:
+    """'LAT,LON;LAT,LON;...' (degrees) as geodetic points; PlanError naming the bad one."""
+    from swarmcore.geodesy import parse_lat_lon_alt
+
+    out: list[GeoPoint] = []
+    for i, part in enumerate(p for p in text.split(";") if p.strip()):
+        try:
+            out.append(parse_lat_lon_alt(part))
+        except ConfigError as exc:
+            raise PlanError(f"bad start point: {exc}", f"--starts point {i + 1}") from None
+    if not out:
+        raise PlanError("--starts holds no point (expected LAT,LON;LAT,LON;...)")
+    return out

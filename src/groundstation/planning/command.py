@@ -1,0 +1,174 @@
+"""`groundstation plan`: GeoJSON area -> plan directory (the paper's offline phase)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+from groundstation.planning.area_input import make_local, parse_starts, read_geojson
+from groundstation.planning.outputs import write_plan_directory
+from groundstation.planning.planner import PlanOptions, PlanResult, plan_local
+from swarmcore.errors import ConfigError, PlanError
+from swarmcore.geodesy import GeoPoint, parse_lat_lon_alt
+
+logger = logging.getLogger(__name__)
+
+NAME = "plan"
+
+
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register the `plan` subcommand."""
+    d = PlanOptions()
+    p = subparsers.add_parser(
+        NAME,
+        help="plan a mission: GeoJSON area -> regions and coverage trajectories",
+        description=(
+            "Partition a GeoJSON area (RFC 7946 lon,lat) into one equal-area region per drone "
+            "and plan a boustrophedon coverage trajectory for each. Features with "
+            '"no_fly": true are no-fly zones; Point features are start points '
+            '(property "drone": sysid). See docs/planning.md.'
+        ),
+    )
+    p.add_argument("--area", required=True, type=Path, help="GeoJSON file of the area")
+    p.add_argument("--drones", type=int, help="number of drones (default: the start points)")
+    p.add_argument("--out", required=True, type=Path, help="plan directory to create")
+    p.add_argument("--force", action="store_true", help="replace a non-empty --out directory")
+    p.add_argument("--sysids", help="drone MAVLink system ids, comma separated (default 1..N)")
+    p.add_argument("--starts", help="start points 'LAT,LON;LAT,LON;...' (replace GeoJSON points)")
+    p.add_argument("--origin", help="mission origin 'LAT,LON[,ALT]' (default: area centre)")
+    p.add_argument("--mission-id", help="mission id (default: random)")
+    p.add_argument("--altitude", type=float, default=d.altitude_m, help="patrol altitude, m")
+    p.add_argument("--fov", type=float, default=d.camera_fov_deg, help="camera FOV, deg")
+    p.add_argument(
+        "--gimbal-pitch", type=float, default=d.gimbal_pitch_deg, help="deg; -90 = nadir"
+    )
+    p.add_argument("--overlap", type=float, default=d.side_overlap, help="side overlap, 0..1")
+    p.add_argument("--speed", type=float, default=d.cruise_speed_m_s, help="cruise speed, m/s")
+    p.add_argument("--accel", type=float, default=d.max_accel_m_s2, help="acceleration, m/s^2")
+    p.add_argument(
+        "--yaw-rate", type=float, default=d.yaw_rate_deg_s, help="turn-on-the-spot rate, deg/s"
+    )
+    p.add_argument("--sigma-ca", type=float, default=d.sigma_ca_m, help="sigma_CA, m")
+    p.add_argument(
+        "--orbit-rate", type=float, default=d.orbit_rate_deg_s, help="Phase 2 orbit rate, deg/s"
+    )
+    p.add_argument(
+        "--orbit-radius", type=float, default=d.orbit_radius_m, help="Phase 2 orbit radius, m"
+    )
+    p.add_argument(
+        "--recruit-distance", type=float, default=d.recruit_distance_m, help="Phase 3 recruit, m"
+    )
+    p.add_argument("--ring-radius", type=float, default=None, help="Phase 3 ring radius, m")
+    p.add_argument(
+        "--confirm-frames", type=int, default=d.confirmation_frames, help="frames to confirm"
+    )
+    p.add_argument(
+        "--frame-rate", type=float, default=d.camera_frame_rate_hz, help="detector rate, Hz"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress, no summary table")
+    p.set_defaults(func=run)
+
+
+def _sysids(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise PlanError(f"--sysids must be comma-separated integers, got {text!r}") from None
+
+
+class _Progress:
+    """Progress on stderr for long plans: shown only once planning has taken over a second."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.t0 = time.monotonic()
+        self.last_s = 0.0
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = time.monotonic() - self.t0
+        if not self.enabled or now < 1.0 or (now - self.last_s < 0.5 and done != total):
+            return
+        self.last_s = now
+        print(f"  {stage}: {done}/{total} ({now:.1f} s)", file=sys.stderr)
+
+
+def summary_table(result: PlanResult) -> str:
+    """Per-drone and total metrics as a fixed-width table."""
+    head = (
+        f"{'drone':>5} {'area m2':>11} {'path m':>10} {'entry m':>9} {'turns':>6} "
+        f"{'time':>9} {'covered':>8} {'ratio':>6}"
+    )
+    rows = [head, "-" * len(head)]
+
+    def fmt_time(s: float) -> str:
+        return f"{int(s // 60)}:{int(s % 60):02d}"
+
+    def row(name: str, m: object) -> str:
+        from swarmcore.plan import Metrics
+
+        assert isinstance(m, Metrics)
+        return (
+            f"{name:>5} {m.area_m2:11.0f} {m.path_length_m:10.0f} {m.entry_length_m:9.0f} "
+            f"{m.turns:6d} {fmt_time(m.flight_time_s):>9} {100 * m.covered_fraction:7.2f}% "
+            f"{m.path_ratio:6.3f}"
+        )
+
+    rows.extend(row(str(d.sysid), d.metrics) for d in result.drones)
+    rows.append("-" * len(head))
+    rows.append(row("all", result.totals))
+    return "\n".join(rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan and write the plan directory; PlanError for any bad input (nothing written)."""
+    t0 = time.monotonic()
+    geo = read_geojson(args.area)
+    try:
+        origin: GeoPoint | None = parse_lat_lon_alt(args.origin) if args.origin else None
+    except ConfigError as exc:
+        raise PlanError(f"bad --origin: {exc}") from None
+    starts_geo = parse_starts(args.starts) if args.starts else None
+    local = make_local(geo, origin, starts_geo)
+    sysids = _sysids(args.sysids)
+    starts = local.starts or None
+    if sysids is None and starts is not None and all(s is not None for s in local.start_sysids):
+        sysids = [int(s) for s in local.start_sysids if s is not None]
+    n = args.drones
+    if n is None:
+        if starts is None:
+            raise PlanError("give --drones N (or start points, one per drone)")
+        n = len(starts)
+    opts = PlanOptions(
+        altitude_m=args.altitude,
+        camera_fov_deg=args.fov,
+        gimbal_pitch_deg=args.gimbal_pitch,
+        side_overlap=args.overlap,
+        cruise_speed_m_s=args.speed,
+        max_accel_m_s2=args.accel,
+        yaw_rate_deg_s=args.yaw_rate,
+        sigma_ca_m=args.sigma_ca,
+        orbit_rate_deg_s=args.orbit_rate,
+        orbit_radius_m=args.orbit_radius,
+        recruit_distance_m=args.recruit_distance,
+        ring_radius_m=args.ring_radius,
+        confirmation_frames=args.confirm_frames,
+        camera_frame_rate_hz=args.frame_rate,
+        mission_id=args.mission_id,
+    )
+    progress = _Progress(not args.quiet)
+    result = plan_local(
+        local.area, local.no_fly, n, local.origin, opts, starts, sysids, progress=progress
+    )
+    out = write_plan_directory(result, local.plane, args.out, force=args.force)
+    if not args.quiet:
+        print(summary_table(result))
+        print(
+            f"plan {result.plan.mission_id} for {n} drones written to {out} "
+            f"in {time.monotonic() - t0:.2f} s"
+        )
+    return 0

@@ -1,0 +1,310 @@
+"""The mission planner in the local frame: flyable area -> regions -> trajectories -> a Plan."""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from scipy.optimize import linear_sum_assignment
+from shapely.geometry import Point as ShapelyPoint
+from shapely.geometry import Polygon, box
+from shapely.geometry.base import BaseGeometry
+
+from groundstation.planning.camera import Footprint, footprint
+from groundstation.planning.coverage import CoveragePath, plan_coverage, swept_area
+from groundstation.planning.partition import partition, polygons_of
+from groundstation.planning.routing import Point, Router
+from groundstation.planning.timing import knots_for_path
+from swarmcore.errors import PlanError
+from swarmcore.geodesy import GeoPoint
+from swarmcore.plan import (
+    DronePlan,
+    Metrics,
+    MissionParameters,
+    Origin,
+    Plan,
+    PolygonENU,
+    Trajectory,
+)
+
+logger = logging.getLogger(__name__)
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True, slots=True)
+class PlanOptions:
+    """Planner settings; the defaults are the paper's (20 m, 90 deg nadir camera, 5 deg/s)."""
+
+    altitude_m: float = 20.0
+    camera_fov_deg: float = 90.0
+    gimbal_pitch_deg: float = -90.0
+    side_overlap: float = 0.2
+    cruise_speed_m_s: float = 5.0
+    max_accel_m_s2: float = 1.0
+    yaw_rate_deg_s: float = 30.0
+    altitude_band_half_m: float = 5.0
+    sigma_ca_m: float = 10.0
+    orbit_rate_deg_s: float = 5.0
+    orbit_radius_m: float = 10.0
+    recruit_distance_m: float = 300.0
+    ring_radius_m: float | None = None
+    confirmation_frames: int = 5
+    camera_frame_rate_hz: float = 10.0
+    mission_id: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class DroneResult:
+    sysid: int
+    region: Polygon
+    start: Point
+    coverage: CoveragePath
+    trajectory: Trajectory
+    metrics: Metrics
+
+
+@dataclass(frozen=True, slots=True)
+class PlanResult:
+    plan: Plan
+    drones: list[DroneResult]
+    footprint: Footprint
+    totals: Metrics
+    no_fly: list[Polygon] = field(default_factory=list)
+
+
+def _check_options(opts: PlanOptions, fp: Footprint) -> None:
+    positive = {
+        "altitude": opts.altitude_m,
+        "cruise speed": opts.cruise_speed_m_s,
+        "acceleration": opts.max_accel_m_s2,
+        "yaw rate": opts.yaw_rate_deg_s,
+        "sigma_CA": opts.sigma_ca_m,
+        "orbit rate": opts.orbit_rate_deg_s,
+        "camera frame rate": opts.camera_frame_rate_hz,
+    }
+    for name, value in positive.items():
+        if not (math.isfinite(value) and value > 0.0):
+            raise PlanError(f"{name} must be a positive number, got {value}")
+    if not 0.0 <= opts.side_overlap < 1.0:
+        raise PlanError(f"side overlap must be in [0, 1), got {opts.side_overlap}")
+    if opts.confirmation_frames < 1:
+        raise PlanError(f"confirmation frames must be at least 1, got {opts.confirmation_frames}")
+    # A target must stay in view for `confirmation_frames` successive frames (PAPER-NOTES).
+    length_m = fp.back_m + fp.front_m
+    v_max = length_m * opts.camera_frame_rate_hz / opts.confirmation_frames
+    if opts.cruise_speed_m_s > v_max:
+        raise PlanError(
+            f"cruise speed {opts.cruise_speed_m_s} m/s is too fast to see a target in "
+            f"{opts.confirmation_frames} successive frames at {opts.camera_frame_rate_hz} Hz with "
+            f"a {length_m:.1f} m footprint (at most {v_max:.1f} m/s)"
+        )
+
+
+def _polygon_enu(poly: Polygon, digits: int = 4) -> PolygonENU:
+    def ring(coords: object) -> list[tuple[float, float]]:
+        pts = np.asarray(coords)[:-1, :2]
+        return [(round(float(x), digits), round(float(y), digits)) for x, y in pts]
+
+    return PolygonENU(
+        exterior=ring(poly.exterior.coords), holes=[ring(h.coords) for h in poly.interiors]
+    )
+
+
+def _assign(regions: list[Polygon], starts: list[Point]) -> list[int]:
+    """region index for each start: the assignment minimizing the total distance to the regions."""
+    cost = np.array([[r.distance(ShapelyPoint(s)) for r in regions] for s in starts])
+    rows, cols = linear_sum_assignment(cost)
+    out = [0] * len(starts)
+    for r, c in zip(rows, cols, strict=True):
+        out[int(r)] = int(c)
+    return out
+
+
+def _free_space(
+    area: Polygon, no_fly: BaseGeometry, starts: list[Point], margin_m: float
+) -> BaseGeometry:
+    pts = [*area.exterior.coords, *starts]
+    xs = [p[0] for p in pts]
+    ys = [p[1] for p in pts]
+    env = box(min(xs) - margin_m, min(ys) - margin_m, max(xs) + margin_m, max(ys) + margin_m)
+    return env.difference(no_fly)
+
+
+def _path_length(points: list[Point]) -> float:
+    return sum(math.dist(a, b) for a, b in itertools.pairwise(points))
+
+
+def plan_local(
+    area: Polygon,
+    no_fly: list[Polygon],
+    n_drones: int,
+    origin: GeoPoint,
+    options: PlanOptions,
+    starts: list[Point] | None = None,
+    sysids: list[int] | None = None,
+    progress: Progress | None = None,
+) -> PlanResult:
+    """Plan a mission over `area` (mission ENU metres) minus the `no_fly` polygons.
+
+    `starts` (one per drone, in the order of `sysids`) are the drones' start points; without
+    them each drone starts at the entry of its coverage path and regions are given to the
+    drones from west to east.
+    """
+    opts = options
+    fp = footprint(opts.altitude_m, opts.camera_fov_deg, opts.gimbal_pitch_deg)
+    _check_options(opts, fp)
+    if n_drones < 1:
+        raise PlanError(f"need at least one drone, got {n_drones}")
+    sysids = list(sysids) if sysids is not None else list(range(1, n_drones + 1))
+    if len(sysids) != n_drones or len(set(sysids)) != n_drones:
+        raise PlanError(f"need {n_drones} distinct drone ids, got {sysids}")
+    if any(not 1 <= s <= 255 for s in sysids):
+        raise PlanError(f"drone ids must be MAVLink system ids 1..255, got {sysids}")
+    if starts is not None and len(starts) != n_drones:
+        raise PlanError(f"{len(starts)} start points for {n_drones} drones")
+
+    blocked = shapely.union_all([*no_fly, *(Polygon(h) for h in area.interiors)])
+    flyable_parts = polygons_of(area.difference(blocked), 1.0)
+    if not flyable_parts:
+        raise PlanError("the no-fly zones and holes cover the whole area")
+    if len(flyable_parts) > 1:
+        sizes = ", ".join(f"{p.area:.0f}" for p in sorted(flyable_parts, key=lambda p: -p.area))
+        raise PlanError(
+            f"the flyable area is in {len(flyable_parts)} separate parts ({sizes} m^2): "
+            "plan each part on its own"
+        )
+    flyable = flyable_parts[0]
+    spacing_m = fp.swath_m * (1.0 - opts.side_overlap)
+    fp_area = fp.swath_m * (fp.back_m + fp.front_m)
+    share = flyable.area / n_drones
+    if share < fp_area:
+        raise PlanError(
+            f"the flyable area ({flyable.area:.0f} m^2) is too small for {n_drones} drones: "
+            f"each region would be {share:.0f} m^2, less than one camera footprint "
+            f"({fp_area:.0f} m^2 at {opts.altitude_m} m)"
+        )
+    if starts is not None:
+        for i, s in enumerate(starts):
+            if blocked.contains(ShapelyPoint(s)):
+                raise PlanError(f"start point {i + 1} (drone {sysids[i]}) is inside a no-fly zone")
+
+    regions = partition(flyable, n_drones, progress)
+    if starts is None:
+        order = sorted(
+            range(n_drones), key=lambda j: (regions[j].centroid.x, regions[j].centroid.y)
+        )
+        region_of = order
+    else:
+        region_of = _assign(regions, starts)
+
+    entry_router: Router | None = None
+    if starts is not None and not blocked.is_empty:
+        free = _free_space(flyable, blocked, starts, 2.0 * fp.swath_m + 10.0)
+        entry_router = Router(_component_with_all(free, starts))
+
+    drones: list[DroneResult] = []
+    yaw_rate = math.radians(opts.yaw_rate_deg_s)
+    for i, sysid in enumerate(sysids):
+        region = regions[region_of[i]]
+        start = starts[i] if starts is not None else None
+        cov = plan_coverage(region, fp, spacing_m, start, entry_router)
+        knots, turns = knots_for_path(
+            cov.waypoints, opts.altitude_m, opts.cruise_speed_m_s, opts.max_accel_m_s2, yaw_rate
+        )
+        traj = Trajectory(knots=knots)
+        entry_len = _path_length(cov.waypoints[: cov.entry_vertices])
+        total_len = traj.length_m()
+        covered = float(region.intersection(swept_area(cov.waypoints, fp)).area) / float(
+            region.area
+        )
+        metrics = Metrics(
+            area_m2=round(float(region.area), 3),
+            path_length_m=round(total_len, 3),
+            entry_length_m=round(entry_len, 3),
+            turns=turns,
+            flight_time_s=round(traj.duration_s, 3),
+            covered_fraction=round(covered, 6),
+            path_ratio=round((total_len - entry_len) / (float(region.area) / spacing_m), 4),
+        )
+        drones.append(
+            DroneResult(
+                sysid, region, start if start is not None else cov.waypoints[0], cov, traj, metrics
+            )
+        )
+        if progress is not None:
+            progress("coverage", i + 1, n_drones)
+
+    params = MissionParameters(
+        altitude_m=opts.altitude_m,
+        camera_fov_deg=opts.camera_fov_deg,
+        gimbal_pitch_deg=opts.gimbal_pitch_deg,
+        side_overlap=opts.side_overlap,
+        swath_m=round(fp.swath_m, 4),
+        lane_spacing_m=round(spacing_m, 4),
+        cruise_speed_m_s=opts.cruise_speed_m_s,
+        max_accel_m_s2=opts.max_accel_m_s2,
+        yaw_rate_deg_s=opts.yaw_rate_deg_s,
+        sigma_ca_m=opts.sigma_ca_m,
+        orbit_rate_deg_s=opts.orbit_rate_deg_s,
+        orbit_radius_m=opts.orbit_radius_m,
+        recruit_distance_m=opts.recruit_distance_m,
+        ring_radius_m=opts.ring_radius_m,
+        confirmation_frames=opts.confirmation_frames,
+        camera_frame_rate_hz=opts.camera_frame_rate_hz,
+    )
+    no_fly_all = polygons_of(blocked)
+    no_fly_enu = [_polygon_enu(p) for p in no_fly_all]
+    band = (
+        max(0.0, opts.altitude_m - opts.altitude_band_half_m),
+        opts.altitude_m + opts.altitude_band_half_m,
+    )
+    plan = Plan(
+        mission_id=opts.mission_id or uuid.uuid4().hex[:12],
+        origin=Origin.from_geopoint(origin),
+        parameters=params,
+        drones={
+            d.sysid: DronePlan(
+                sysid=d.sysid,
+                region=[_polygon_enu(d.region)],
+                no_fly=no_fly_enu,
+                altitude_band_m=band,
+                start_m=(round(d.start[0], 4), round(d.start[1], 4)),
+                trajectory=d.trajectory,
+                metrics=d.metrics,
+            )
+            for d in drones
+        },
+    )
+    return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all)
+
+
+def _component_with_all(free: BaseGeometry, starts: list[Point]) -> Polygon:
+    parts = polygons_of(free)
+    for part in parts:
+        if all(part.buffer(1e-6).covers(ShapelyPoint(s)) for s in starts):
+            return part
+    raise PlanError("the no-fly zones wall some start points off from the area")
+
+
+def _totals(drones: list[DroneResult], spacing_m: float) -> Metrics:
+    area = sum(d.metrics.area_m2 for d in drones)
+    length = sum(d.metrics.path_length_m for d in drones)
+    entry = sum(d.metrics.entry_length_m for d in drones)
+    return Metrics(
+        area_m2=round(area, 3),
+        path_length_m=round(length, 3),
+        entry_length_m=round(entry, 3),
+        turns=sum(d.metrics.turns for d in drones),
+        flight_time_s=max(d.metrics.flight_time_s for d in drones),
+        covered_fraction=round(
+            sum(d.metrics.covered_fraction * d.metrics.area_m2 for d in drones) / area, 6
+        ),
+        path_ratio=round((length - entry) / (area / spacing_m), 4),
+    )
