@@ -6,7 +6,7 @@ See `companion.vehicle.adapter` for a usage example and docs/vehicle.md for the 
 """
 
 from companion.vehicle.adapter import (
-    ModeNotConfirmed,
+    NotConfirmed,
     StateTimeout,
     VehicleAdapter,
     VehicleConfig,
@@ -28,7 +28,7 @@ __all__ = [
     "FlightMode",
     "LandedState",
     "LinkState",
-    "ModeNotConfirmed",
+    "NotConfirmed",
     "Readiness",
     "SetpointLimits",
     "SetpointStreamer",

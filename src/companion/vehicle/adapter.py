@@ -95,13 +95,13 @@ class VehicleNotReady(SwarmError):
         self.reasons = readiness.reasons
 
 
-class ModeNotConfirmed(CommandError):
-    """DO_SET_MODE was accepted but the heartbeat never showed the mode."""
+class NotConfirmed(CommandError):
+    """A command was accepted but the vehicle's heartbeat never showed its effect."""
 
-    def __init__(self, wanted: FlightMode, seen: str) -> None:
-        super().__init__(MAV_CMD_DO_SET_MODE,
-                         f"mode {wanted.name} not confirmed (vehicle in {seen})")
+    def __init__(self, command: int, wanted: str, seen: str) -> None:
+        super().__init__(command, f"{wanted} not confirmed by the heartbeat (vehicle: {seen})")
         self.wanted = wanted
+        self.seen = seen
 
 
 class StateTimeout(SwarmError):
@@ -126,6 +126,7 @@ class VehicleConfig:
     setpoint_stale_after_s: float = 0.25
     heartbeat_period_s: float = 1.0
     link_lost_after_s: float = 4.5
+    link_min_wall_gap_s: float = 1.5
     command_policy: CommandPolicy = field(default_factory=CommandPolicy)
     rates_hz: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
     px4_offboard_preroll_s: float = 1.2
@@ -151,7 +152,7 @@ class VehicleAdapter:
         self._wall_s = wall_s
         self.clock = VehicleClock(wall_s)
         self.telemetry = TelemetryTracker(LocalTangentPlane(config.origin))
-        self.link = LinkWatch(config.link_lost_after_s)
+        self.link = LinkWatch(config.link_lost_after_s, config.link_min_wall_gap_s)
         own_sys = config.own_system_id if config.own_system_id is not None else (
             config.vehicle_system_id)
         self.own_system_id = own_sys
@@ -164,6 +165,9 @@ class VehicleAdapter:
             stale_after_s=config.setpoint_stale_after_s, time_boot_ms=self.clock.time_boot_ms,
         )
         self.tlog: TlogWriter | None = None
+        self._heartbeat_msg = mavlink2.MAVLink_heartbeat_message(
+            MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE, 3
+        )
         self._transport: MavlinkTransport | None = None
         self._exit = contextlib.AsyncExitStack()
         self._changed = asyncio.Event()
@@ -285,11 +289,8 @@ class VehicleAdapter:
                 await asyncio.sleep(min(5.0, self.config.reconnect_delay_s * attempt))
 
     async def _heartbeat_loop(self) -> None:
-        msg = mavlink2.MAVLink_heartbeat_message(
-            MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE, 3
-        )
         while True:
-            self._send(msg)
+            self._send(self._heartbeat_msg)
             await self.clock.sleep(self.config.heartbeat_period_s)
 
     async def _watch_loop(self) -> None:
@@ -368,6 +369,7 @@ class VehicleAdapter:
                         self.telemetry.autopilot.value,
                         mode_name(self.telemetry.autopilot, self.telemetry.custom_mode),
                         "armed" if self.telemetry.armed else "disarmed")
+            self._send(self._heartbeat_msg)  # answer at once: udpin links learn their peer now
             self._configure.set()
 
     def _on_global_position_int(self, msg: MAVLinkMessage, rx: Received) -> None:
@@ -443,15 +445,28 @@ class VehicleAdapter:
         """Any COMMAND_LONG to the autopilot (raises CommandRejected / Unsupported / Timeout)."""
         return await self.commands.command_long(command, *params)
 
-    async def arm(self, *, force: bool = False) -> CommandAck:
-        """Arm; `force` skips the autopilot's pre-arm checks (magic 21196), for tests only."""
-        return await self.commands.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0,
-                                                ARM_FORCE_MAGIC if force else 0.0)
+    async def arm(self, *, force: bool = False, confirm: bool = True) -> CommandAck:
+        """Arm; `force` skips the autopilot's pre-arm checks (magic 21196), for tests only.
+        Waits for the heartbeat to show the vehicle armed (NotConfirmed otherwise)."""
+        return await self._arm_disarm(True, force=force, confirm=confirm)
 
-    async def disarm(self, *, force: bool = False) -> CommandAck:
+    async def disarm(self, *, force: bool = False, confirm: bool = True) -> CommandAck:
+        """Disarm (stops the setpoint stream first); `force` disarms even in the air."""
         self.streamer.stop()
-        return await self.commands.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 0.0,
-                                                ARM_FORCE_MAGIC if force else 0.0)
+        return await self._arm_disarm(False, force=force, confirm=confirm)
+
+    async def _arm_disarm(self, arm: bool, *, force: bool, confirm: bool) -> CommandAck:
+        ack = await self.commands.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0,
+                                               ARM_FORCE_MAGIC if force else 0.0)
+        if confirm:
+            what = "armed" if arm else "disarmed"
+            try:
+                await self.wait_for(lambda: self.telemetry.armed is arm,
+                                    self.config.mode_confirm_timeout_s, what)
+            except StateTimeout:
+                seen = "armed" if self.telemetry.armed else "disarmed"
+                raise NotConfirmed(MAV_CMD_COMPONENT_ARM_DISARM, what, seen) from None
+        return ack
 
     def _require_autopilot(self) -> Autopilot:
         autopilot = self.telemetry.autopilot
@@ -472,8 +487,8 @@ class VehicleAdapter:
                 await self.wait_for(lambda: self.telemetry.mode is mode,
                                     self.config.mode_confirm_timeout_s, f"mode {mode.name}")
             except StateTimeout:
-                raise ModeNotConfirmed(
-                    mode, mode_name(autopilot, self.telemetry.custom_mode)) from None
+                raise NotConfirmed(MAV_CMD_DO_SET_MODE, f"mode {mode.name}",
+                                   mode_name(autopilot, self.telemetry.custom_mode)) from None
         return ack
 
     async def takeoff(self, altitude_m: float) -> CommandAck:
