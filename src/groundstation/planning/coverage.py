@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import itertools
+import itertools
 import logging
 import math
 from dataclasses import dataclass
@@ -40,6 +41,8 @@ _MAX_SWEEP_CANDIDATES = 8
 _FIXUP_PASSES = 3
 # Uncovered parts smaller than this share of the region (or 1 m^2) are left alone.
 _FIXUP_MIN_FRACTION = 2e-4
+_OR_OPT_PASSES = 50
+_OR_OPT_MAX_LANES = 150
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,32 +159,113 @@ def choose_sweep(region: Polygon, fp: Footprint, spacing_m: float) -> tuple[floa
     return best[2], best[3]
 
 
+def _greedy(ends: np.ndarray, start: Point | None) -> list[tuple[int, int]]:
+    """Nearest-end order: (lane, entry end) pairs, from the boustrophedon corner nearest start."""
+    n = len(ends)
+    todo = np.ones(n, dtype=bool)
+    if start is None:
+        i, e = 0, 0
+    else:
+        cands = [(math.dist(start, tuple(ends[k, f])), k, f) for k in {0, n - 1} for f in (0, 1)]
+        _, i, e = min(cands)
+    tour: list[tuple[int, int]] = []
+    while True:
+        todo[i] = False
+        tour.append((i, e))
+        if not todo.any():
+            return tour
+        d = np.linalg.norm(ends - ends[i, 1 - e], axis=2)
+        d[~todo] = np.inf
+        i, e = divmod(int(np.argmin(d)), 2)
+
+
+def _tour_cost(tour: list[tuple[int, int]], ends: np.ndarray, start: Point | None) -> float:
+    cost = 0.0 if start is None else math.dist(start, tuple(ends[tour[0][0], tour[0][1]]))
+    for (i, e), (j, f) in itertools.pairwise(tour):
+        cost += float(np.hypot(*(ends[i, 1 - e] - ends[j, f])))
+    return cost
+
+
+def _or_opt(
+    tour: list[tuple[int, int]], ends: np.ndarray, start: Point | None, max_run: int = 8
+) -> list[tuple[int, int]]:
+    """Improve a lane order by moving runs of lanes, possibly reversed, elsewhere (Or-opt).
+
+    A run's own connections are the same flown either way, so a move's gain is computed from
+    the connections at its two ends only.
+    """
+    n = len(tour)
+
+    def entry(t: tuple[int, int]) -> np.ndarray:
+        return ends[t[0], t[1]]
+
+    def exit_(t: tuple[int, int]) -> np.ndarray:
+        return ends[t[0], 1 - t[1]]
+
+    for _ in range(_OR_OPT_PASSES):
+        best_delta, best_tour = -1e-6, None
+        for run in range(1, min(max_run, n - 1) + 1):
+            for s0 in range(n - run + 1):
+                seg = tour[s0 : s0 + run]
+                rest = tour[:s0] + tour[s0 + run :]
+                prev_exit = exit_(tour[s0 - 1]) if s0 else None
+                nxt = tour[s0 + run] if s0 + run < n else None
+                removed = _link(prev_exit, entry(seg[0]), start) + (
+                    _d(exit_(seg[-1]), entry(nxt)) if nxt is not None else 0.0
+                )
+                removed -= _link(prev_exit, entry(nxt), start) if nxt is not None else 0.0
+                # Insertion slots p = 0..len(rest): between rest[p-1] (or the start) and rest[p].
+                m = len(rest)
+                u_exit = np.array([exit_(t) for t in rest])  # exit of rest[p-1] for slot p
+                v_entry = np.array([entry(t) for t in rest])  # entry of rest[p] for slot p
+                for flip, piece in enumerate((seg, [(i, 1 - e) for i, e in reversed(seg)])):
+                    first, last = entry(piece[0]), exit_(piece[-1])
+                    add = np.empty(m + 1)
+                    # slot 0: after the start
+                    add[0] = _link(None, first, start) + (
+                        _d(last, v_entry[0]) - _link(None, v_entry[0], start) if m else 0.0
+                    )
+                    if m:
+                        to_first = np.hypot(*(u_exit - first).T)
+                        add[1:] = to_first
+                        add[1:m] += np.hypot(*(v_entry[1:] - last).T) - np.hypot(
+                            *(v_entry[1:] - u_exit[:-1]).T
+                        )
+                    if not flip:
+                        add[s0] = np.inf  # putting it back where it was
+                    p = int(np.argmin(add))
+                    delta = float(add[p]) - removed
+                    if delta < best_delta:
+                        best_delta, best_tour = delta, rest[:p] + piece + rest[p:]
+        if best_tour is None:
+            break
+        tour = best_tour
+    return tour
+
+
+def _d(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.hypot(*(a - b)))
+
+
+def _link(prev_exit: np.ndarray | None, to: np.ndarray, start: Point | None) -> float:
+    """Cost of a connection; from the start point when there is no previous lane."""
+    if prev_exit is not None:
+        return _d(prev_exit, to)
+    return 0.0 if start is None else _d(np.asarray(start, dtype=float), to)
+
+
 def _order(lanes: list[Lane], start: Point | None) -> list[tuple[Point, Point]]:
-    """Greedy nearest-end ordering; each lane is flown from the end it is entered at."""
+    """Lane order and direction: nearest-end greedy, then Or-opt on the connection length."""
     if not lanes:
         return []
     ends = np.array([[ln.a, ln.b] for ln in lanes], dtype=float)  # (n, 2 ends, 2)
-    todo = np.ones(len(lanes), dtype=bool)
-    if start is None:
-        first, end = 0, 0
-    else:
-        # Enter at an end of the first or the last lane (a corner of the boustrophedon).
-        cands = [
-            (math.dist(start, tuple(ends[i, e])), i, e) for i in {0, len(lanes) - 1} for e in (0, 1)
-        ]
-        _, first, end = min(cands)
+    tour = _greedy(ends, start)
+    if len(tour) <= _OR_OPT_MAX_LANES:
+        tour = _or_opt(tour, ends, start)
     out: list[tuple[Point, Point]] = []
-    i, e = first, end
-    while True:
-        todo[i] = False
-        a, b = tuple(ends[i, e]), tuple(ends[i, 1 - e])
+    for i, e in tour:
+        a, b = ends[i, e], ends[i, 1 - e]
         out.append(((float(a[0]), float(a[1])), (float(b[0]), float(b[1]))))
-        if not todo.any():
-            break
-        d = np.linalg.norm(ends - np.asarray(b), axis=2)
-        d[~todo] = np.inf
-        flat = int(np.argmin(d))
-        i, e = divmod(flat, 2)
     return out
 
 
