@@ -20,7 +20,6 @@
 from __future__ import annotations
 
 import itertools
-import itertools
 import logging
 import math
 from dataclasses import dataclass
