@@ -41,6 +41,8 @@ class ControllerParams:
     """Smooth activation: 0 at sigma_CA, 1 at sigma_CA - ca_ramp_m (smoothstep in between)."""
     ca_release_m: float = 1.0
     """Hysteresis: a neighbour leaves the stack only beyond sigma_CA + ca_release_m."""
+    yield_speed_m_s: float = 1.5
+    """Sideways speed of the yield task while collision avoidance is active (0 < ...)."""
     neighbour_radius_m: float = 30.0
     """Neighbours farther than this are not looked at beyond one distance test (bounded cost)."""
 
@@ -49,6 +51,8 @@ class ControllerParams:
     k_ring_altitude_1_s: float = 1.0
     k_ring_spacing_1_s: float = 0.4
     """Cyclic pursuit gain on the bearing gaps: theta_dot = omega + k (gap_ahead - gap_behind)/2."""
+    ring_speed_m_s: float = 5.0
+    """Cap on the ring's radial approach speed and on its tangential (spacing) speed."""
     ring_capture_radius_factor: float = 4.0
     """RingSpec.member_ids None: neighbours within this many ring radii of the target are in."""
 

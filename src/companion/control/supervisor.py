@@ -2,7 +2,8 @@
 
 Stack, highest priority first:
 1. fence constraints within their margin (keep-in polygon edges, altitude band, no-fly edges);
-2. one collision task per engaged neighbour, closest first;
+2. one collision task per engaged neighbour, closest first, then the sideways "yield" task that
+   breaks head-on deadlocks (see `YieldTask`);
 3. the mode's own tasks:
    HOLD   position (hold point, w_dot = 0), yaw (reference yaw, else hold the current yaw)
    TRACK  position (w, w_dot), yaw (reference yaw, else along w_dot, else hold)
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 from companion.control.params import ControllerParams
 from companion.control.tasks.base import Task
 from companion.control.tasks.camera import CameraYawTask, gimbal_pitch_rad
-from companion.control.tasks.collision import CollisionTask
+from companion.control.tasks.collision import CollisionTask, YieldTask
 from companion.control.tasks.geofence import active_boundary_tasks
 from companion.control.tasks.navigation import PositionTask, YawTask
 from companion.control.tasks.ring import RingShapeTask, RingSpacingTask
@@ -110,6 +111,10 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
             )
         )
     tasks.extend(task for _, task in close)
+    if close:
+        sideways = YieldTask.from_collisions([t for _, t in close], p, params.yield_speed_m_s)
+        if sideways is not None:
+            tasks.append(sideways)
     pitch: float | None = None
     mode = objective.mode
     ref = objective.reference
@@ -123,11 +128,17 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
                 snap.drone_id,
                 params.k_ring_radius_1_s,
                 params.k_ring_altitude_1_s,
+                params.ring_speed_m_s,
             )
         )
         tasks.append(
             RingSpacingTask(
-                target, snap.drone_id, members, ring.omega_rad_s, params.k_ring_spacing_1_s
+                target,
+                snap.drone_id,
+                members,
+                ring.omega_rad_s,
+                params.k_ring_spacing_1_s,
+                params.ring_speed_m_s,
             )
         )
         tasks.append(CameraYawTask(target, own.vx_m_s, own.vy_m_s, params.k_yaw_1_s))

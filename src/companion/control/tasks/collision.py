@@ -87,3 +87,54 @@ class CollisionTask:
         depth = self.sigma_ca_m - sigma
         rate = max(closing, 0.0) + self.k_1_s * max(depth, 0.0)
         return TaskTerm(self.name, ((rx, ry, rz, 0.0),), (rate,), (depth,), self.activation(sigma))
+
+
+class YieldTask:
+    """Break head-on deadlocks: while collision tasks are active, move sideways at `speed_m_s`.
+
+    Two drones flying straight at each other want velocities exactly along r, which collision
+    avoidance projects out: they stop face to face and stay there (and n drones swapping places
+    through a common centre jam the same way). A 1-D velocity task below the collision tasks
+    adds a sideways motion along t = e_z x r (each drone keeps the other on its left, a
+    roundabout rule both drones of a pair apply consistently), summed over the close neighbours
+    weighted by their activations: sigma = t . p with t fixed for the tick, J = [t, 0], rate =
+    `speed_m_s`, activation = the largest collision activation. Not in the paper.
+    """
+
+    dim = 1
+    __slots__ = ("activation_value", "direction", "name", "speed_m_s")
+
+    def __init__(
+        self, direction: tuple[float, float], activation: float, speed_m_s: float = 1.5
+    ) -> None:
+        self.name = "yield"
+        self.direction = direction
+        self.activation_value = activation
+        self.speed_m_s = speed_m_s
+
+    @classmethod
+    def from_collisions(
+        cls, tasks: list[CollisionTask], p: Vec4, speed_m_s: float
+    ) -> YieldTask | None:
+        tx = ty = 0.0
+        top = 0.0
+        for task in tasks:
+            sigma, rx, ry, _ = task._direction(p)
+            a = task.activation(sigma)
+            top = max(top, a)
+            tx -= a * ry  # e_z x r = (-ry, rx)
+            ty += a * rx
+        n = math.hypot(tx, ty)
+        if top <= 0.0 or n < 1e-6:
+            return None
+        return cls((tx / n, ty / n), top, speed_m_s)
+
+    def value(self, p: Vec4) -> tuple[float, ...]:
+        return (self.direction[0] * p[0] + self.direction[1] * p[1],)
+
+    def jacobian(self, p: Vec4) -> tuple[Vec4, ...]:
+        return ((self.direction[0], self.direction[1], 0.0, 0.0),)
+
+    def term(self, p: Vec4) -> TaskTerm:
+        row = (self.direction[0], self.direction[1], 0.0, 0.0)
+        return TaskTerm(self.name, (row,), (self.speed_m_s,), (0.0,), self.activation_value)

@@ -1,12 +1,15 @@
 """The ring around a target: radius and altitude (shape), equal bearing gaps (spacing).
 
 Shape, 2-D: sigma = [rho, z] with rho = ||p_xy - c|| the horizontal range to the target,
-J = [[e_r^T, 0, 0], [0, 0, 1, 0]], v = [k_r (R - rho) + e_r . v_T, k_z (z_ring - z)].
+J = [[e_r^T, 0, 0], [0, 0, 1, 0]], v = [k_r (R - rho) + e_r . v_T, k_z (z_ring - z)], the radial
+approach speed capped at `max_speed_m_s` (so a drone arriving from far away comes in at a cruise
+speed, not at the vehicle's limit, which keeps the collision-avoidance bound of docs/controller.md).
 
 Spacing, 1-D: sigma = theta = atan2(y - y_c, x - x_c), the drone's bearing seen from the target,
 J = [-sin(theta) / rho, cos(theta) / rho, 0, 0]. Cyclic pursuit with the two angular neighbours
 (the next ring member counter-clockwise, "ahead", and clockwise, "behind"):
-theta_dot_d = omega_ring + k (gap_ahead - gap_behind) / 2 (+ the target's motion). The gaps
+theta_dot_d = omega_ring + k (gap_ahead - gap_behind) / 2 (+ the target's motion), the resulting
+tangential speed rho theta_dot capped at `max_speed_m_s`. The gaps
 converge to 2 pi / n and never close (a shrinking gap slows the drone behind and speeds the one
 ahead), so the drones keep their order by bearing and do not cross.
 The rows of the two tasks are mutually orthogonal (radial, vertical, tangential).
@@ -50,7 +53,16 @@ class RingShapeTask:
     """Range `radius_m` from the target, altitude `altitude_m` (absolute z)."""
 
     dim = 2
-    __slots__ = ("altitude_m", "k_alt_1_s", "k_radius_1_s", "name", "own_id", "radius_m", "target")
+    __slots__ = (
+        "altitude_m",
+        "k_alt_1_s",
+        "k_radius_1_s",
+        "max_speed_m_s",
+        "name",
+        "own_id",
+        "radius_m",
+        "target",
+    )
 
     def __init__(
         self,
@@ -60,9 +72,11 @@ class RingShapeTask:
         own_id: int = 0,
         k_radius_1_s: float = 0.8,
         k_alt_1_s: float = 1.0,
+        max_speed_m_s: float = 5.0,
         name: str = "ring_shape",
     ) -> None:
         self.name = name
+        self.max_speed_m_s = max_speed_m_s
         self.target = target
         self.radius_m = radius_m
         self.altitude_m = altitude_m
@@ -90,10 +104,12 @@ class RingShapeTask:
         e_r = self.radius_m - rho
         e_z = self.altitude_m - p[2]
         target_radial = ex * self.target.vx_m_s + ey * self.target.vy_m_s
+        cap = self.max_speed_m_s
+        radial = min(cap, max(-cap, self.k_radius_1_s * e_r))
         return TaskTerm(
             self.name,
             ((ex, ey, 0.0, 0.0), E3),
-            (self.k_radius_1_s * e_r + target_radial, self.k_alt_1_s * e_z),
+            (radial + target_radial, self.k_alt_1_s * e_z),
             (e_r, e_z),
         )
 
@@ -102,7 +118,7 @@ class RingSpacingTask:
     """Equal bearing gaps to the ring members `members` = ((id, bearing_rad), ...)."""
 
     dim = 1
-    __slots__ = ("k_1_s", "members", "name", "omega_rad_s", "own_id", "target")
+    __slots__ = ("k_1_s", "max_speed_m_s", "members", "name", "omega_rad_s", "own_id", "target")
 
     def __init__(
         self,
@@ -111,9 +127,11 @@ class RingSpacingTask:
         members: Sequence[tuple[int, float]],
         omega_rad_s: float = 0.0,
         k_1_s: float = 0.4,
+        max_speed_m_s: float = 5.0,
         name: str = "ring_spacing",
     ) -> None:
         self.name = name
+        self.max_speed_m_s = max_speed_m_s
         self.target = target
         self.own_id = own_id
         self.members = members
@@ -139,5 +157,7 @@ class RingSpacingTask:
         if rho2 <= CENTRE_M * CENTRE_M:  # at the centre the bearing is undefined: no row
             return TaskTerm(self.name, ((0.0, 0.0, 0.0, 0.0),), (0.0,), (imbalance,))
         target_angular = (dx * self.target.vy_m_s - dy * self.target.vx_m_s) / rho2
-        rate = self.omega_rad_s + self.k_1_s * imbalance + target_angular
+        cap = self.max_speed_m_s / math.sqrt(rho2)  # tangential speed cap, as an angular rate
+        pursuit = min(cap, max(-cap, self.omega_rad_s + self.k_1_s * imbalance))
+        rate = pursuit + target_angular
         return TaskTerm(self.name, ((-dy / rho2, dx / rho2, 0.0, 0.0),), (rate,), (imbalance,))
