@@ -436,7 +436,8 @@ class VehicleAdapter:
     async def _request_message_quietly(self, msg_id: int) -> None:
         try:
             await self.commands.command_long(MAV_CMD_REQUEST_MESSAGE, float(msg_id),
-                                             policy=CommandPolicy(try_timeout_s=0.5, tries=1))
+                                             policy=CommandPolicy(try_timeout_s=0.5, tries=1,
+                                                                 temporarily_rejected_tries=1))
         except CommandError as exc:
             logger.debug("REQUEST_MESSAGE %d: %s", msg_id, exc)
 
