@@ -1,0 +1,250 @@
+"""The vehicle adapter against `sim_vehicle_stub` as a separate process over real UDP sockets.
+
+Both personalities: connect, wait ready, arm, take off, stream velocity setpoints and see the motion
+in the mission frame, RTL and land, disarm; the link cut mid-flight (SIGSTOP / SIGCONT of the stub
+process) and restored; a command refused before the vehicle is ready.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import os
+import signal
+from collections.abc import AsyncIterator
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from companion.vehicle import (
+    CommandPolicy,
+    FlightMode,
+    LinkState,
+    VehicleAdapter,
+    VehicleConfig,
+    VelocityCommand,
+)
+from swarmcore.errors import CommandRejected, CommandTimeout
+from swarmcore.geodesy import GeoPoint, LocalTangentPlane
+from tests.integration.vehicle.stubproc import stub_process
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+ORIGIN = GeoPoint(42.0, 12.0, 50.0)
+PLANE = LocalTangentPlane(ORIGIN)
+SPEEDUP = 10.0
+AUTOPILOTS = ["px4", "ardupilot"]
+
+
+def home_at(east_m: float, north_m: float) -> tuple[str, tuple[float, float]]:
+    """The stub's --home for a point (east_m, north_m) of the mission frame."""
+    geo = PLANE.to_geodetic(east_m, north_m, 0.0)
+    return f"{geo.lat_deg:.8f},{geo.lon_deg:.8f},{ORIGIN.alt_m}", (east_m, north_m)
+
+
+@contextlib.asynccontextmanager
+async def running(config: VehicleConfig) -> AsyncIterator[VehicleAdapter]:
+    adapter = VehicleAdapter(config)
+    async with asyncio.TaskGroup() as tg:
+        task = tg.create_task(adapter.run())
+        try:
+            yield adapter
+        finally:
+            task.cancel()
+
+
+def config_for(port: int, tmp_path: Path) -> VehicleConfig:
+    return VehicleConfig(link=f"udpin:127.0.0.1:{port}", origin=ORIGIN, vehicle_system_id=1,
+                         tlog_path=tmp_path / "flight.tlog")
+
+
+async def fly(vehicle: VehicleAdapter, command: VelocityCommand, duration_s: float) -> None:
+    """A control tick at 20 Hz of vehicle time for `duration_s` vehicle seconds."""
+    t0 = vehicle.clock.now_s()
+    while vehicle.clock.now_s() - t0 < duration_s:
+        vehicle.submit(command)
+        await vehicle.clock.sleep(0.05)
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+async def test_flight_takeoff_velocity_rtl_land(
+    autopilot: str, unused_udp_port: int, tmp_path: Path
+) -> None:
+    home, (home_e, home_n) = home_at(30.0, -20.0)
+    async with (
+        stub_process(port=unused_udp_port, autopilot=autopilot, home=home, speedup=SPEEDUP,
+                     log_path=tmp_path / "stub.log"),
+        running(config_for(unused_udp_port, tmp_path)) as vehicle,
+    ):
+        await vehicle.wait_connected(15.0)
+        await vehicle.wait_ready(60.0)
+        s = vehicle.state()
+        # The stub's own origin is its home; in the mission frame it sits where the plan says.
+        assert (s.x_m, s.y_m) == pytest.approx((home_e, home_n), abs=0.5)
+        assert not s.armed and not s.in_air
+
+        await vehicle.arm()
+        await vehicle.takeoff(10.0)
+        await vehicle.wait_altitude(10.0, 60.0)
+        await vehicle.start_offboard()
+        assert vehicle.state().mode is FlightMode.OFFBOARD
+
+        start = vehicle.state()
+        await fly(vehicle, VelocityCommand(0.0, 2.0, 0.0, 0.0), 6.0)  # 2 m/s north, 6 s
+        end = vehicle.state()
+        assert end.mode is FlightMode.OFFBOARD
+        moved_n = end.y_m - start.y_m
+        assert 8.0 < moved_n < 12.5, f"moved {moved_n:.2f} m north, expected about 12 less lag"
+        assert abs(end.x_m - start.x_m) < 1.0
+        assert abs(end.z_m - start.z_m) < 1.0
+        assert end.vy_m_s == pytest.approx(2.0, abs=0.4)
+
+        await fly(vehicle, VelocityCommand(-1.5, 0.0, 0.0, 0.3), 3.0)  # west, turning left
+        turned = vehicle.state()
+        assert turned.x_m < end.x_m - 2.5
+        assert vehicle.streamer.stats.rejected_non_finite == 0
+
+        await vehicle.rtl()
+        await vehicle.wait_landed(120.0)
+        s = vehicle.state()
+        assert math.hypot(s.x_m - home_e, s.y_m - home_n) < 2.0
+        if s.armed:
+            await vehicle.disarm()
+        await vehicle.wait_for(lambda: not vehicle.state().armed, 10.0, "disarmed")
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+async def test_link_cut_mid_flight_and_restored(
+    autopilot: str, unused_udp_port: int, tmp_path: Path
+) -> None:
+    home, _ = home_at(0.0, 0.0)
+    async with (
+        stub_process(port=unused_udp_port, autopilot=autopilot, home=home, speedup=SPEEDUP,
+                     log_path=tmp_path / "stub.log") as proc,
+        running(config_for(unused_udp_port, tmp_path)) as vehicle,
+    ):
+        await vehicle.wait_ready(60.0)
+        await vehicle.arm()
+        await vehicle.takeoff(8.0)
+        await vehicle.wait_altitude(8.0, 60.0)
+        await vehicle.start_offboard()
+        await fly(vehicle, VelocityCommand(1.0, 0.0, 0.0, 0.0), 1.0)
+
+        os.kill(proc.pid, signal.SIGSTOP)  # the vehicle link goes silent mid-flight
+        try:
+            await vehicle.wait_for(lambda: vehicle.link_state is LinkState.LOST, 15.0,
+                                   "link loss")
+        finally:
+            os.kill(proc.pid, signal.SIGCONT)
+        await vehicle.wait_for(lambda: vehicle.link_state is LinkState.CONNECTED, 15.0,
+                               "link back")
+        assert vehicle.link.losses == 1 and vehicle.link.reconnections == 1
+        seen_s = vehicle.state().position_time_s
+        await vehicle.wait_for(lambda: vehicle.state().position_time_s > seen_s + 0.5, 10.0,
+                               "fresh telemetry after the cut")
+        # Commands work again: bring it down.
+        await vehicle.land()
+        await vehicle.wait_landed(120.0)
+
+
+@pytest.mark.parametrize(("autopilot", "expected_result"), [("px4", 1), ("ardupilot", 4)])
+async def test_arm_before_ready_is_rejected_with_its_result(
+    autopilot: str, expected_result: int, unused_udp_port: int, tmp_path: Path
+) -> None:
+    home, _ = home_at(0.0, 0.0)
+    async with (
+        stub_process(port=unused_udp_port, autopilot=autopilot, home=home, speedup=1.0,
+                     extra=("--ready-after-s", "60"), log_path=tmp_path / "stub.log"),
+        running(config_for(unused_udp_port, tmp_path)) as vehicle,
+    ):
+        await vehicle.wait_connected(15.0)
+        assert not vehicle.readiness().ready
+        with pytest.raises(CommandRejected) as info:
+            await vehicle.arm()
+        assert info.value.result == expected_result
+        assert not vehicle.state().armed
+
+
+async def test_two_vehicles_at_different_homes_share_one_mission_frame(
+    unused_udp_port_factory: object, tmp_path: Path
+) -> None:
+    ports = [unused_udp_port_factory(), unused_udp_port_factory()]  # type: ignore[operator]
+    homes = [home_at(-40.0, 10.0), home_at(25.0, 60.0)]
+    async with contextlib.AsyncExitStack() as stack:
+        vehicles = []
+        for i, (port, (home, _)) in enumerate(zip(ports, homes, strict=True)):
+            sysid = i + 1
+            await stack.enter_async_context(stub_process(
+                port=port, autopilot=AUTOPILOTS[i], home=home, sysid=sysid, speedup=SPEEDUP))
+            config = VehicleConfig(link=f"udpin:127.0.0.1:{port}", origin=ORIGIN,
+                                   vehicle_system_id=sysid)
+            vehicles.append(await stack.enter_async_context(running(config)))
+        for vehicle in vehicles:
+            await vehicle.wait_ready(60.0)
+        states = [v.state() for v in vehicles]
+        for state, (_, (east_m, north_m)) in zip(states, homes, strict=True):
+            assert (state.x_m, state.y_m) == pytest.approx((east_m, north_m), abs=0.5)
+        gap_m = math.dist((states[0].x_m, states[0].y_m), (states[1].x_m, states[1].y_m))
+        assert gap_m == pytest.approx(math.hypot(65.0, 50.0), abs=0.5)
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+async def test_signed_link(autopilot: str, unused_udp_port: int, tmp_path: Path) -> None:
+    key_hex = "42" * 32
+    home, _ = home_at(0.0, 0.0)
+    async with stub_process(port=unused_udp_port, autopilot=autopilot, home=home,
+                            speedup=SPEEDUP, extra=("--signing-key", key_hex),
+                            log_path=tmp_path / "stub.log"):
+        config = VehicleConfig(link=f"udpin:127.0.0.1:{unused_udp_port}", origin=ORIGIN,
+                               signing_key=bytes.fromhex(key_hex))
+        async with running(config) as vehicle:
+            await vehicle.wait_ready(60.0)
+            await vehicle.arm()  # a signed command, accepted
+            await vehicle.disarm()
+        # Without the key the vehicle is still seen, but it ignores our unsigned commands.
+        config = replace(config, signing_key=None,
+                         command_policy=CommandPolicy(try_timeout_s=0.3))
+        async with running(config) as vehicle:
+            await vehicle.wait_ready(60.0)
+            with pytest.raises(CommandTimeout):
+                await vehicle.arm()
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+async def test_controller_stall_stops_the_stream_and_the_autopilot_failsafe_acts(
+    autopilot: str, unused_udp_port: int, tmp_path: Path
+) -> None:
+    home, _ = home_at(0.0, 0.0)
+    async with (
+        stub_process(port=unused_udp_port, autopilot=autopilot, home=home, speedup=SPEEDUP,
+                     log_path=tmp_path / "stub.log"),
+        running(config_for(unused_udp_port, tmp_path)) as vehicle,
+    ):
+        await vehicle.wait_ready(60.0)
+        await vehicle.arm()
+        await vehicle.takeoff(8.0)
+        await vehicle.wait_altitude(8.0, 60.0)
+        await vehicle.start_offboard()
+        await fly(vehicle, VelocityCommand(2.0, 0.0, 0.0, 0.0), 3.0)
+        assert vehicle.state().vx_m_s == pytest.approx(2.0, abs=0.4)
+        # The controller hangs: no more submits. The streamer must go quiet by itself...
+        stalled_s = vehicle.clock.now_s()
+        await vehicle.wait_for(lambda: vehicle.streamer.stats.stale_stops >= 1, 5.0,
+                               "the stream to stop")
+        sent = vehicle.streamer.stats.sent
+        # ...and the autopilot's own failsafe takes over: PX4 COM_OF_LOSS_T (1 s) -> hold,
+        # ArduPilot GUID_TIMEOUT (3 s) -> stop and hover, still in GUIDED.
+        if autopilot == "px4":
+            await vehicle.wait_for(lambda: vehicle.state().mode is FlightMode.HOLD, 10.0,
+                                   "PX4 offboard-loss failsafe")
+        else:
+            await vehicle.wait_for(lambda: abs(vehicle.state().vx_m_s) < 0.2, 10.0,
+                                   "ArduPilot GUID_TIMEOUT stop")
+            assert vehicle.state().mode is FlightMode.OFFBOARD
+        # Not before the autopilot's own timeout (1 s / 3 s of vehicle time).
+        assert vehicle.clock.now_s() - stalled_s > (0.9 if autopilot == "px4" else 2.7)
+        assert vehicle.streamer.stats.sent == sent  # nothing was sent after the stop
+        await vehicle.land()
+        await vehicle.wait_landed(120.0)
