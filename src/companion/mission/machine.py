@@ -186,6 +186,11 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
             return _enter(state, Phase.LANDED, tick, "mission cancelled before take-off")
         return state
     if state.phase is Phase.LINK_LOST:
+        # held until the link is back (nothing reaches the vehicle before): abort wins
+        if abort or go_home:
+            held = CommandKind.ABORT if abort else CommandKind.RETURN
+            if state.held_command is not CommandKind.ABORT:
+                state = replace(state, held_command=held)
         return state  # its own handler decides what the link coming back means
     if not inputs.vehicle.link_ok:
         before = replace(state, patrol_clock=_paused(state, tick.t_s))
@@ -727,7 +732,12 @@ def _link_lost(state: MissionState, tick: _Tick) -> _Result:
         return _enter(restored, phase, tick, f"link back after {out_s:.1f} s, on the ground"), (
             MissionOutput(phase, None)
         )
+    if state.held_command is CommandKind.ABORT:
+        tick.request(VehicleRequest.LAND)
+        return _land(_enter(restored, Phase.LAND, tick, "operator abort (while link lost)"), tick)
     tick.request(VehicleRequest.TAKE_CONTROL)
+    if state.held_command is CommandKind.RETURN:
+        return _return(_go_home(restored, tick, "operator return (while link lost)"), tick)
     if out_s > config.link_resume_s:
         state = _go_home(restored, tick, f"link back after {out_s:.1f} s: too long, returning")
         return _return(state, tick)

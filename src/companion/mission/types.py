@@ -19,7 +19,7 @@ from companion.control.fence import PolygonArea
 from companion.control.types import Objective, OwnState
 from companion.perception.camera import CameraModel
 from companion.perception.detector import Detection
-from swarmcore.wire import DroneState, MissionCommand, MissionStart, Phase, TargetAlert
+from swarmcore.wire import CommandKind, DroneState, MissionCommand, MissionStart, Phase, TargetAlert
 
 Vec3 = tuple[float, float, float]
 Pose = tuple[float, float, float, float]
@@ -241,6 +241,7 @@ class MissionState:
     link_lost_s: float | None = None
     before_link_loss: MissionState | None = None
     reason: str = ""  # why the current phase was entered (failsafes, commands)
+    held_command: CommandKind | None = None  # an operator command received while link lost
 
 
 @dataclass(frozen=True, slots=True)

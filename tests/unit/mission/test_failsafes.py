@@ -180,3 +180,21 @@ def test_failsafes_are_ignored_once_landed() -> None:
     assert runner.phase is Phase.LANDED
     runner.tick(own=own(0.0, 0.0, 0.0), vehicle=VehicleStatus(link_ok=False), battery_frac=0.01)
     assert runner.phase is Phase.LANDED
+
+
+@pytest.mark.parametrize(
+    ("kind", "expected"), [(CommandKind.ABORT, Phase.LAND), (CommandKind.RETURN, Phase.RETURN)]
+)
+def test_operator_command_while_link_lost_is_carried_out_when_it_is_back(
+    kind: CommandKind, expected: Phase
+) -> None:
+    runner = _in_phase(Phase.PATROL)
+    runner.tick(vehicle=LINK_DOWN, own=own(40.0, 0.0, ALT_M))
+    runner.tick(
+        vehicle=LINK_DOWN,
+        own=own(40.0, 0.0, ALT_M),
+        commands=(MissionCommand(sender=0, t_s=0.0, kind=kind),),
+    )
+    assert runner.phase is Phase.LINK_LOST
+    runner.tick(own=own(40.0, 0.0, ALT_M))
+    assert runner.phase is expected
