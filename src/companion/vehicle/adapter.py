@@ -176,6 +176,7 @@ class VehicleAdapter:
         self._unknown_types: set[str] = set()
         self.handler_errors = 0
         self.foreign_messages = 0
+        self.reopens = 0
         self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position_int,
@@ -281,6 +282,7 @@ class VehicleAdapter:
             attempt += 1
             try:
                 self._transport = await self._open_transport()
+                self.reopens += 1
                 logger.info("link %s reopened (attempt %d)", self._spec, attempt)
                 return
             except LinkError as exc:

@@ -7,7 +7,9 @@ faster than real time (or SITL faster than real time) without being told K.
 Between samples the clock interpolates with the observed rate (vehicle seconds per wall second,
 estimated over a window of a few seconds; 1.0 until it has been measured). It never goes back:
 if the vehicle reboots (time_boot_ms drops) the clock carries on from where it was, re-anchored.
-Before the first sample it runs at wall-clock rate from 0.
+Before the first sample it runs at wall-clock rate from 0; the first sample moves it forward to
+the vehicle's time, or, if the vehicle booted later than this clock started, offsets the vehicle's
+time so that the clock carries on without a jump back.
 """
 
 from __future__ import annotations
@@ -67,6 +69,10 @@ class VehicleClock:
             self._samples.clear()
         elif self._last_boot_s is not None and boot_s < self._last_boot_s:
             return  # reordered datagram: ignore
+        elif self._last_boot_s is None and boot_s < self.now_s():
+            # The first sample, from a vehicle that booted after this clock started: carry on
+            # from here rather than freeze until the vehicle catches up.
+            self._offset_s = self.now_s() - boot_s
         self._last_boot_s = boot_s
         vehicle_s = boot_s + self._offset_s
         self.samples_seen += 1

@@ -29,10 +29,11 @@ class Seen:
 
 
 class FakeVehicle:
-    def __init__(self, port: int, *, autopilot: int = PX4, sysid: int = 1,
+    def __init__(self, port: int, *, autopilot: int = PX4, sysid: int = 1, kind: str = "udpout",
                  lat_e7: int = 420000000, lon_e7: int = 120000000, alt_mm: int = 100000) -> None:
-        self.link = MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=sysid,
+        self.link = MavlinkTransport(parse_link(f"{kind}:127.0.0.1:{port}"), system_id=sysid,
                                      component_id=1)
+        self.opened = asyncio.Event()
         self.autopilot = autopilot
         self.sysid = sysid
         self.custom_mode = 50593792 if autopilot == PX4 else 5  # hold / LOITER
@@ -50,6 +51,7 @@ class FakeVehicle:
 
     async def run(self) -> None:
         async with self.link, asyncio.TaskGroup() as tg:
+            self.opened.set()
             tg.create_task(self._send_loop())
             tg.create_task(self._recv_loop())
 

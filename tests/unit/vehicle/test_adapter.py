@@ -244,3 +244,35 @@ async def test_tlog_holds_the_session(config: VehicleConfig) -> None:
     conn.close()
     assert ("HEARTBEAT", 1) in kinds and ("HEARTBEAT", 191) in kinds
     assert ("COMMAND_LONG", 191) in kinds and ("GLOBAL_POSITION_INT", 1) in kinds
+
+
+async def test_tcp_link_reconnects_when_the_vehicle_comes_back(
+    unused_tcp_port: int, tmp_path: Path
+) -> None:
+    config = VehicleConfig(link=f"tcp:127.0.0.1:{unused_tcp_port}", origin=ORIGIN,
+                           link_lost_after_s=1.0, link_min_wall_gap_s=0.5,
+                           heartbeat_period_s=0.2, reconnect_delay_s=0.1,
+                           tlog_path=tmp_path / "tcp.tlog")
+    first = FakeVehicle(unused_tcp_port, kind="tcpin")
+    async with asyncio.TaskGroup() as tg:
+        first_task = tg.create_task(first.run())
+        await asyncio.wait_for(first.opened.wait(), 5.0)
+        adapter = VehicleAdapter(config)
+        adapter_task = tg.create_task(adapter.run())
+        try:
+            await adapter.wait_connected(5.0)
+            await adapter.wait_ready(5.0)
+            first_task.cancel()  # the vehicle goes away, and its TCP server with it
+            await adapter.wait_for(lambda: adapter.link_state is LinkState.LOST, 5.0, "loss")
+            second = FakeVehicle(unused_tcp_port, kind="tcpin")
+            second_task = tg.create_task(second.run())
+            await adapter.wait_for(lambda: adapter.link_state is LinkState.CONNECTED, 10.0,
+                                   "reconnection")
+            assert adapter.link.reconnections == 1 and adapter.reopens == 1
+            await adapter.wait_for(lambda: len(second.seen.intervals_us) > 3, 5.0,
+                                   "rates requested again on the new connection")
+            await adapter.arm()
+            assert second.armed
+            second_task.cancel()
+        finally:
+            adapter_task.cancel()

@@ -46,6 +46,22 @@ def test_monotonic_when_samples_arrive_late_or_the_vehicle_reboots() -> None:
     assert clock.now_s() >= before + 0.9
 
 
+def test_a_vehicle_that_boots_later_does_not_freeze_the_clock() -> None:
+    wall = FakeWall()
+    clock = VehicleClock(wall)
+    wall.t_s += 30.0  # the companion waited 30 s for its autopilot
+    assert clock.now_s() == pytest.approx(30.0)
+    clock.observe_boot_ms(1_000)
+    assert clock.now_s() == pytest.approx(30.0)
+    wall.t_s += 2.0
+    clock.observe_boot_ms(3_000)
+    assert clock.now_s() == pytest.approx(32.0)  # moving at the vehicle's pace, no freeze
+    # A vehicle far ahead of the free-running clock is simply followed.
+    late = VehicleClock(wall)
+    late.observe_boot_ms(500_000)
+    assert late.now_s() == pytest.approx(500.0)
+
+
 async def test_sleep_waits_vehicle_time() -> None:
     clock = VehicleClock()
     start = clock.now_s()
