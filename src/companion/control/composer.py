@@ -36,14 +36,15 @@ DEPENDENT_PIVOT = 1e-9
 
 
 class Composed(NamedTuple):
-    """Per task (in priority order): its contribution to u, and its smallest pivot.
+    """Per task (in priority order): its contribution to u, and the pivots of its rows.
 
     A pivot is the norm of a normalized row's residual against the rows above it (in the stack
-    for STRICT, within the task for PAPER_EQ7's own projector): 1 = independent, 0 = dependent.
+    for STRICT, within the task for PAPER_EQ7's own projector): 1 = independent, 0 = dependent,
+    in between = damped if below the damping threshold. Zero rows are left out.
     """
 
     contributions: list[list[float]]
-    pivots: list[float]
+    pivots: list[tuple[float, ...]]
 
 
 def _weight(s: float, eps: float) -> float:
@@ -126,7 +127,7 @@ def compose(
     """Each task's contribution to u (highest priority first); u is their sum."""
     eps = damping_threshold
     contributions: list[list[float]] = []
-    pivots: list[float] = []
+    pivots: list[tuple[float, ...]] = []
     stacked: list[tuple[list[float], float]] = []  # STRICT: basis of all rows so far
     own_projectors: list[list[tuple[list[float], float]]] = []  # PAPER_EQ7: one per task
     for term in terms:
@@ -134,12 +135,12 @@ def compose(
         rows, rates = _normalized(term)
         if not rows or a <= 0.0:
             contributions.append([0.0, 0.0, 0.0, 0.0])
-            pivots.append(0.0 if not rows else 1.0)
+            pivots.append(())
             continue
         x, own = _own_solution(rows, rates, eps)
         if composition is Composition.STRICT:
             delta = _project(x, stacked)
-            min_pivot = 1.0
+            task_pivots = []
             for row in rows:
                 res = row
                 for b, _ in stacked:
@@ -151,7 +152,7 @@ def compose(
                         res[3] - c * b[3],
                     ]
                 s = math.sqrt(res[0] * res[0] + res[1] * res[1] + res[2] * res[2] + res[3] * res[3])
-                min_pivot = min(min_pivot, s)
+                task_pivots.append(s)
                 if s > DEPENDENT_PIVOT:
                     stacked.append(
                         ([res[0] / s, res[1] / s, res[2] / s, res[3] / s], a * _weight(s, eps))
@@ -161,9 +162,9 @@ def compose(
             for projector in reversed(own_projectors):  # N_1 N_2 ... N_(k-1) x
                 delta = _project(delta, projector)
             own_projectors.append([(q, a * _weight(s, eps)) for q, s in own])
-            min_pivot = min((s for _, s in own), default=0.0)
+            task_pivots = [s for _, s in own]
         contributions.append([a * delta[0], a * delta[1], a * delta[2], a * delta[3]])
-        pivots.append(min_pivot)
+        pivots.append(tuple(task_pivots))
     return Composed(contributions, pivots)
 
 

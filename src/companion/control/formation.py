@@ -81,7 +81,10 @@ def _unit(x: float, y: float, z: float) -> tuple[float, float, float]:
 
 def _angle(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
     c = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-    return math.acos(max(-1.0, min(1.0, c)))
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), c)  # accurate near 0 and pi
 
 
 def ring_views_clear(

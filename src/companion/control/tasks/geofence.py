@@ -6,7 +6,9 @@ Each constraint is a 1-D task on the distance d into the allowed side (m): sigma
 a = smoothstep((margin - d) / (margin / 2)): 0 beyond the margin, full authority within half
 the margin. Desired rate k (margin - d) > 0: back towards the margin, so the lower tasks (the
 reference, collision avoidance) can slide along the boundary but not cross it. For a polygon
-the two nearest edges each give a row, so a corner is held by both of its edges.
+the two nearest edges each give a row while the drone is on the allowed side, so a corner is held
+by both of its edges; on the wrong side only the nearest boundary point counts (its direction
+leads straight back).
 (The paper promises no-fly zones in its conclusion; this is where they live.)
 """
 
@@ -82,16 +84,18 @@ def active_boundary_tasks(
     if fence.z_max_m is not None and fence.z_max_m - p[2] < margin_z_m:
         tasks.append(BoundaryTask("ceiling", margin_z_m, k_1_s, level_m=fence.z_max_m))
     if fence.keep_in is not None:
-        for i, (d, _, _) in enumerate(fence.keep_in.nearest_edges(p[0], p[1], EDGES_PER_POLYGON)):
-            if d < margin_xy_m:
+        rows = fence.keep_in.nearest_edges(p[0], p[1], EDGES_PER_POLYGON)
+        for i, (d, _, _) in enumerate(rows):
+            if d < margin_xy_m and (i == 0 or rows[0][0] > 0.0):
                 tasks.append(
                     BoundaryTask(
                         "keep_in", margin_xy_m, k_1_s, fence.keep_in, i, name=f"keep_in:{i}"
                     )
                 )
     for j, area in enumerate(fence.no_fly):
-        for i, (d, _, _) in enumerate(area.nearest_edges(p[0], p[1], EDGES_PER_POLYGON)):
-            if -d < margin_xy_m:
+        rows = area.nearest_edges(p[0], p[1], EDGES_PER_POLYGON)
+        for i, (d, _, _) in enumerate(rows):
+            if -d < margin_xy_m and (i == 0 or rows[0][0] < 0.0):
                 tasks.append(
                     BoundaryTask("no_fly", margin_xy_m, k_1_s, area, i, name=f"no_fly{j}:{i}")
                 )
