@@ -27,7 +27,7 @@ def test_signed_distance_matches_shapely(x: float, y: float) -> None:
         assert (d > 0) == L_SHAPELY.contains(Point(x, y))
     assert math.hypot(gx, gy) == pytest.approx(1.0)
     # stepping along the gradient moves into the polygon: d grows (away from the medial axis)
-    if 1e-3 < abs(d):
+    if abs(d) > 1e-3:
         step = min(1e-3, 0.5 * abs(d))
         assert L_SHAPE.signed_distance_m(x + step * gx, y + step * gy)[0] >= d - 1e-9
 

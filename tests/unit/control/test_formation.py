@@ -74,7 +74,7 @@ def test_gaps_order_by_bearing_and_split_ties_by_id() -> None:
     ahead, behind = ring_gaps_rad(1, 0.0, [(2, 1.0), (3, -2.0)])
     assert ahead == pytest.approx(1.0) and behind == pytest.approx(2.0)
     # two drones on the same bearing: each sees the other on a different side
-    a1, b1 = ring_gaps_rad(1, 0.5, [(2, 0.5)])
-    a2, b2 = ring_gaps_rad(2, 0.5, [(1, 0.5)])
+    a1, _ = ring_gaps_rad(1, 0.5, [(2, 0.5)])
+    _, b2 = ring_gaps_rad(2, 0.5, [(1, 0.5)])
     assert a1 < 1e-6 and b2 < 1e-6
     assert ring_gaps_rad(1, 0.0, []) == (2 * math.pi, 2 * math.pi)
