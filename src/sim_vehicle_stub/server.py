@@ -1,0 +1,104 @@
+"""The stub vehicle process: the MAVLink transport, the scaled clock and `VehicleCore`, wired.
+
+`run_stub` runs until `stop` is set (the CLI sets it on SIGINT/SIGTERM). Two tasks share one
+`VehicleCore` on one event loop (no locks needed): the receiver answers each message as it
+arrives, the ticker advances the simulation and sends the streams that fall due, sleeping until
+the next one (at most 50 ms of wall time), and writes the truth log at `truth_rate_hz` of
+simulated time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim_vehicle_stub.truth import TruthLog
+from sim_vehicle_stub.vehicle import StubConfig, VehicleCore
+from swarmcore.clock import ScaledClock
+from swarmcore.linkspec import LinkSpec
+from swarmcore.mavlink import MAVLinkMessage, MavlinkTransport, SigningConfig
+
+_log = logging.getLogger(__name__)
+MAX_TICK_WALL_S = 0.05
+MIN_TICK_WALL_S = 0.001
+
+
+@dataclass(frozen=True, slots=True)
+class RunOptions:
+    link: LinkSpec
+    speedup: float = 1.0
+    signing_key: bytes | None = None
+    truth_log: Path | None = None
+    truth_rate_hz: float = 10.0
+
+
+async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event) -> VehicleCore:
+    """Fly one stub vehicle until `stop` is set; returns the core (for its counters)."""
+    clock = ScaledClock(options.speedup)
+    core = VehicleCore(config, now_s=clock.now_s())
+    signing = None
+    if options.signing_key is not None:
+        signing = SigningConfig(
+            key=options.signing_key, require_signed=True,
+            allow_unsigned=core.personality.unsigned_allowed,
+        )
+    truth = TruthLog(options.truth_log) if options.truth_log is not None else None
+    transport = MavlinkTransport(
+        options.link, system_id=config.system_id, component_id=config.component_id,
+        signing=signing,
+    )
+    await transport.open()
+    _log.info(
+        "sysid %d %s on %s (local %s), home %s, speed-up %g%s", config.system_id,
+        config.autopilot, options.link, transport.local_address, config.home, options.speedup,
+        ", signing" if signing else "",
+    )
+
+    def broadcast(messages: list[MAVLinkMessage]) -> None:
+        for message in messages:
+            transport.send(message)
+
+    async def receive() -> None:
+        async for rx in transport:
+            now_s = clock.now_s()
+            broadcast(core.step(now_s))
+            for reply in core.handle(rx.msg, now_s):
+                transport.send(reply, peer=rx.peer)
+
+    async def tick() -> None:
+        truth_period_s = 1.0 / options.truth_rate_hz
+        next_truth_s = clock.now_s()
+        while not stop.is_set():
+            now_s = clock.now_s()
+            broadcast(core.step(now_s))
+            broadcast(core.telemetry_due(now_s))
+            if truth is not None and now_s >= next_truth_s:
+                truth.write(core.truth(now_s))
+                next_truth_s = max(next_truth_s + truth_period_s, now_s)
+            wake_s = min(core.next_due_s(), next_truth_s if truth is not None else now_s + 1.0)
+            wall_s = (wake_s - clock.now_s()) / options.speedup
+            await asyncio.sleep(min(MAX_TICK_WALL_S, max(MIN_TICK_WALL_S, wall_s)))
+
+    try:
+        async with asyncio.TaskGroup() as group:
+            group.create_task(receive())
+            ticker = group.create_task(tick())
+            await stop.wait()
+            ticker.cancel()
+            await transport.close()
+    finally:
+        await transport.close()
+        if truth is not None:
+            truth.write(core.truth(clock.now_s()))
+            truth.close()
+        stats = transport.stats
+        _log.info(
+            "stopped: rx %d frames, %d bad (crc %d, signature %d, garbage %d, other %d, "
+            "unknown id %d), %d for another system, %d setpoints refused",
+            stats.frames_rx, stats.bad_frames, stats.bad_crc, stats.bad_signature,
+            stats.bad_prefix, stats.bad_other, stats.unknown_msgid, core.counters.wrong_target,
+            core.counters.setpoints_refused,
+        )
+    return core
