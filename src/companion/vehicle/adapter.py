@@ -177,6 +177,7 @@ class VehicleAdapter:
         self.handler_errors = 0
         self.foreign_messages = 0
         self.reopens = 0
+        self.received: dict[str, int] = {}  # messages from the vehicle, by type
         self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position_int,
@@ -342,6 +343,7 @@ class VehicleAdapter:
             self.foreign_messages += 1
             return
         kind = msg.get_type()
+        self.received[kind] = self.received.get(kind, 0) + 1
         handler = self._handlers.get(kind)
         if handler is None:
             if kind not in self._unknown_types:

@@ -35,6 +35,8 @@ class TlogWriter:
         self._parser = new_codec(0, 0)
         self.frames_written = 0
         self.bytes_unframed = 0
+        self.flush_period_s = 1.0
+        self._flushed_s = 0.0
 
     def write_frame(self, frame: bytes, wall_s: float) -> None:
         """One record: the timestamp, then the frame."""
@@ -43,6 +45,9 @@ class TlogWriter:
         self._file.write(_TIMESTAMP.pack(int(wall_s * 1e6)))
         self._file.write(frame)
         self.frames_written += 1
+        if wall_s - self._flushed_s >= self.flush_period_s:  # a killed process loses <= 1 s
+            self._file.flush()
+            self._flushed_s = wall_s
 
     def tap(self, direction: str, data: bytes, wall_s: float) -> None:
         """The transport's tap: ("tx", one frame) or ("rx", a chunk)."""

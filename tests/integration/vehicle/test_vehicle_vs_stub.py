@@ -24,6 +24,7 @@ from companion.vehicle import (
     LinkState,
     VehicleAdapter,
     VehicleConfig,
+    VehicleNotReady,
     VelocityCommand,
 )
 from swarmcore.errors import CommandRejected, CommandTimeout
@@ -80,6 +81,10 @@ async def test_flight_takeoff_velocity_rtl_land(
     ):
         await vehicle.wait_connected(15.0)
         await vehicle.wait_ready(60.0)
+        # Telemetry at the requested rate (ArduPilot streams little until asked): 20 Hz.
+        count = vehicle.received.get("GLOBAL_POSITION_INT", 0)
+        await vehicle.clock.sleep(2.0)
+        assert vehicle.received["GLOBAL_POSITION_INT"] - count >= 30
         s = vehicle.state()
         # The stub's own origin is its home; in the mission frame it sits where the plan says.
         assert (s.x_m, s.y_m) == pytest.approx((home_e, home_n), abs=0.5)
@@ -160,7 +165,9 @@ async def test_arm_before_ready_is_rejected_with_its_result(
         running(config_for(unused_udp_port, tmp_path)) as vehicle,
     ):
         await vehicle.wait_connected(15.0)
-        assert not vehicle.readiness().ready
+        with pytest.raises(VehicleNotReady) as not_ready:
+            await vehicle.wait_ready(1.0)
+        assert any("position" in reason for reason in not_ready.value.reasons)
         with pytest.raises(CommandRejected) as info:
             await vehicle.arm()
         assert info.value.result == expected_result
