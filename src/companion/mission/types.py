@@ -13,12 +13,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol
+from typing import Any, Protocol
 
 from companion.control.fence import PolygonArea
 from companion.control.types import Objective, OwnState
 from companion.perception.camera import CameraModel
 from companion.perception.detector import Detection
+from swarmcore.plan import MissionParameters
 from swarmcore.wire import CommandKind, DroneState, MissionCommand, MissionStart, Phase, TargetAlert
 
 Vec3 = tuple[float, float, float]
@@ -100,6 +101,27 @@ class MissionConfig:
             raise ValueError("MissionConfig.confirm_ratio must be in (0, 1]")
         if not 0.0 <= self.land_battery_frac <= self.return_battery_frac <= 1.0:
             raise ValueError("need 0 <= land_battery_frac <= return_battery_frac <= 1")
+
+    @classmethod
+    def from_plan(
+        cls, parameters: MissionParameters, drone_id: int, **overrides: Any
+    ) -> MissionConfig:
+        """The plan's mission parameters (camera, m, orbit, recruit distance, ring, sigma_CA),
+        then `overrides` (any field of this class, e.g. keep_in=...)."""
+        fields: dict[str, Any] = {
+            "camera": CameraModel.from_degrees(
+                parameters.camera_fov_deg, parameters.gimbal_pitch_deg
+            ),
+            "frame_rate_hz": parameters.camera_frame_rate_hz,
+            "confirmation_frames": parameters.confirmation_frames,
+            "orbit_radius_m": parameters.orbit_radius_m,
+            "orbit_rate_rad_s": math.radians(parameters.orbit_rate_deg_s),
+            "recruit_distance_m": parameters.recruit_distance_m,
+            "sigma_ca_m": parameters.sigma_ca_m,
+            "ring_radius_m": parameters.ring_radius_m,
+        }
+        fields.update(overrides)
+        return cls(drone_id=drone_id, **fields)
 
 
 class VehicleRequest(StrEnum):

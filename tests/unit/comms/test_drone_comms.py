@@ -1,0 +1,141 @@
+"""DroneComms without a network: peers kept fresh by the injected clock, sequence numbers,
+liveliness, own echoes, drops counted by reason."""
+
+from __future__ import annotations
+
+import math
+
+from companion.comms import DroneComms, PeerEventKind
+from swarmcore.clock import ManualClock
+from swarmcore.wire import (
+    AlertKind,
+    Channel,
+    CommandKind,
+    DroneState,
+    Keys,
+    MissionCommand,
+    Phase,
+    TargetAlert,
+    WireDecoder,
+    encode,
+    make_target_id,
+)
+
+KEYS = Keys("m")
+
+
+class FakeBus:
+    def __init__(self) -> None:
+        self.sent: list[tuple[str, bytes]] = []
+
+    def put(self, key: str, payload: bytes, *, express: bool = False) -> None:
+        self.sent.append((key, payload))
+
+
+def state(sender: int, seq: int, x: float = 0.0) -> DroneState:
+    return DroneState(
+        sender=sender,
+        seq=seq,
+        t_s=0.0,
+        x_m=x,
+        y_m=0.0,
+        z_m=20.0,
+        yaw_rad=0.0,
+        vx_m_s=0.0,
+        vy_m_s=0.0,
+        vz_m_s=0.0,
+        phase=Phase.PATROL,
+        battery_frac=0.5,
+    )
+
+
+def comms(clock: ManualClock) -> tuple[DroneComms, FakeBus]:
+    bus = FakeBus()
+    return DroneComms(bus, KEYS, 1, clock, stale_after_s=2.0), bus  # type: ignore[arg-type]
+
+
+def test_peers_go_stale_by_the_injected_clock() -> None:
+    clock = ManualClock()
+    me, _ = comms(clock)
+    me.handle(KEYS.drone(2, Channel.STATE), encode(state(2, 1)))
+    assert set(me.peers()) == {2}
+    clock.advance(1.9)
+    assert set(me.peers()) == {2} and me.peer_age_s(2) == 1.9
+    clock.advance(0.2)
+    assert me.peers() == {}
+    (event,) = me.drain_peer_events()
+    assert (event.drone_id, event.kind) == (2, PeerEventKind.STALE)
+    assert event.last_state is not None and event.last_state.seq == 1
+
+
+def test_older_or_repeated_sequence_numbers_are_dropped() -> None:
+    clock = ManualClock()
+    me, _ = comms(clock)
+    key = KEYS.drone(2, Channel.STATE)
+    me.handle(key, encode(state(2, 5, x=5.0)))
+    me.handle(key, encode(state(2, 5, x=99.0)))  # replayed
+    me.handle(key, encode(state(2, 3, x=99.0)))  # late
+    assert me.peers()[2].x_m == 5.0
+    assert me.drops == {"stale_seq": 2}
+
+
+def test_liveliness_join_vanish_and_restart() -> None:
+    clock = ManualClock()
+    me, _ = comms(clock)
+    me.handle_liveliness(KEYS.alive(2), alive=True)
+    me.handle_liveliness(KEYS.alive(1), alive=True)  # our own token
+    me.handle_liveliness(KEYS.alive("gs"), alive=True)  # the ground station
+    assert me.alive_peers == {2}
+    me.handle(KEYS.drone(2, Channel.STATE), encode(state(2, 40)))
+    me.handle_liveliness(KEYS.alive(2), alive=False)
+    assert me.peers() == {} and me.alive_peers == frozenset()
+    kinds = [(e.drone_id, e.kind) for e in me.drain_peer_events()]
+    assert kinds == [(2, PeerEventKind.JOINED), (2, PeerEventKind.VANISHED)]
+    # the restarted drone counts its seq from 1 again: accepted
+    me.handle_liveliness(KEYS.alive(2), alive=True)
+    me.handle(KEYS.drone(2, Channel.STATE), encode(state(2, 1)))
+    assert me.peers()[2].seq == 1
+
+
+def test_own_echoes_are_ignored_and_alerts_commands_are_queued() -> None:
+    clock = ManualClock()
+    me, _ = comms(clock)
+    me.handle(KEYS.drone(1, Channel.STATE), encode(state(1, 1)))
+    assert me.peers() == {}
+    alert = TargetAlert(
+        sender=3,
+        t_s=0.0,
+        kind=AlertKind.SUSPECTED,
+        target_id=make_target_id(3, 1),
+        x_m=1.0,
+        y_m=2.0,
+        confidence=0.5,
+        detector=3,
+    )
+    me.handle(KEYS.drone(3, Channel.ALERT), encode(alert))
+    me.handle(KEYS.broadcast_cmd, encode(MissionCommand(sender=0, t_s=0, kind=CommandKind.RETURN)))
+    assert me.drain_alerts() == [alert] and me.drain_alerts() == []
+    (command,) = me.drain_commands()
+    assert isinstance(command, MissionCommand) and command.kind is CommandKind.RETURN
+
+
+def test_published_messages_are_stamped_and_decodable() -> None:
+    clock = ManualClock(start_s=7.0)
+    me, bus = comms(clock)
+    me.publish_state(state(1, 0))
+    me.publish_state(state(1, 0))
+    decoder = WireDecoder(KEYS)
+    decoded = [decoder.decode(k, p) for k, p in bus.sent]
+    assert [m.seq for m in decoded if m] == [1, 2]
+    assert all(m is not None and m.t_s == 7.0 and m.sender == 1 for m in decoded)
+
+
+def test_bad_messages_are_counted_never_raised() -> None:
+    clock = ManualClock()
+    me, _ = comms(clock)
+    key = KEYS.drone(2, Channel.STATE)
+    me.handle(key, b"\xff\x00garbage")
+    me.handle(key, encode(state(2, 1)).replace(b'"x_m":0.0', b'"x_m":NaN'))
+    me.handle(key, encode(state(3, 1)))
+    assert me.drops == {"not_json": 1, "non_finite": 1, "spoofed_sender": 1}
+    assert me.peers() == {} and math.isfinite(clock.now_s())
