@@ -118,6 +118,20 @@ async def test_flight_takeoff_velocity_rtl_land(
         if s.armed:
             await vehicle.disarm()
         await vehicle.wait_for(lambda: not vehicle.state().armed, 10.0, "disarmed")
+        sent_setpoints = vehicle.streamer.stats.sent
+
+    # The flight's .tlog opens with pymavlink's reader and holds both sides of the traffic.
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
+    counts: dict[tuple[str, int], int] = {}
+    while (msg := conn.recv_match()) is not None:
+        key = (msg.get_type(), msg.get_srcComponent())
+        counts[key] = counts.get(key, 0) + 1
+    conn.close()
+    assert counts[("HEARTBEAT", 1)] > 5 and counts[("HEARTBEAT", 191)] > 5
+    assert counts[("SET_POSITION_TARGET_LOCAL_NED", 191)] == sent_setpoints
+    assert counts[("COMMAND_ACK", 1)] >= 5
 
 
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
