@@ -20,6 +20,7 @@ from companion.control.formation import (
 )
 from companion.control.params import Composition, ControllerParams
 from companion.control.references import orbit_reference
+from companion.control.safety import pair_separation_bound_m
 from companion.control.types import (
     ZERO_COMMAND,
     ControlMode,
@@ -64,5 +65,6 @@ __all__ = [
     "control_step",
     "default_ring_radius_m",
     "orbit_reference",
+    "pair_separation_bound_m",
     "ring_views_clear",
 ]
