@@ -35,7 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 SCHEMA_VERSION: Literal[1] = 1
 GROUND_STATION_ID = 0
 MAX_DRONE_ID = 250
-MAX_PAYLOAD_BYTES = 256 * 1024  # a plan is the largest message; anything bigger is refused
+MAX_PAYLOAD_BYTES = 1024 * 1024  # a plan is the largest message; anything bigger is refused
 
 DroneId = Annotated[int, Field(ge=1, le=MAX_DRONE_ID, description="a drone's MAVLink system id")]
 NodeId = Annotated[int, Field(ge=0, le=MAX_DRONE_ID, description="0 = ground station")]
@@ -120,7 +120,10 @@ class PlanOffer(WireModel):
     type: Literal["plan"] = "plan"
     mission_id: str = Field(min_length=1, max_length=64)
     drone_id: DroneId
-    digest: str = Field(pattern=r"^[0-9a-f]{64}$", description="sha256 hex of `plan_text`")
+    digest: str = Field(
+        pattern=r"^[0-9a-f]{64}$",
+        description="sha256 hex naming the plan carried (e.g. swarmcore.plan.drone_digest)",
+    )
     plan_text: str = Field(max_length=MAX_PAYLOAD_BYTES)
 
 

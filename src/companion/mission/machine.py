@@ -179,6 +179,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
     inputs, config = tick.inputs, tick.config
     for drone_id in inputs.lost_teammates:
         tick.log("teammate_lost", f"drone {drone_id}")
+    state = _orphan_suspicions(state, inputs.lost_teammates)
     if state.phase is Phase.LANDED:
         return state
     if state.phase is Phase.WAIT:
@@ -228,6 +229,19 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         lost_ids = ", ".join(str(d) for d in inputs.lost_teammates)
         return _go_home(state, tick, f"teammate lost ({lost_ids})")
     return state
+
+
+def _orphan_suspicions(state: MissionState, lost: tuple[int, ...]) -> MissionState:
+    """What a lost teammate suspected but never settled is open to anyone again."""
+    if not lost:
+        return state
+    targets = tuple(
+        replace(t, orphaned=True)
+        if t.status is TargetStatus.SUSPECTED and t.detector in lost and not t.pending
+        else t
+        for t in state.targets
+    )
+    return replace(state, targets=targets)
 
 
 def _paused(state: MissionState, t_s: float) -> PatrolClock | None:
@@ -373,6 +387,8 @@ def _ignored(state: MissionState, detection: Detection, radius_m: float) -> bool
     record = book.nearest(state.targets, detection.x_m, detection.y_m, radius_m)
     if record is None:
         return False
+    if record.status is TargetStatus.SUSPECTED and record.orphaned:
+        return False
     return record.status is not TargetStatus.DISMISSED or record.dismissed_by_me
 
 
@@ -429,17 +445,31 @@ def _follow_candidates(state: MissionState, tick: _Tick) -> tuple[MissionState, 
 def _new_target(
     state: MissionState, tick: _Tick, candidate: Candidate
 ) -> tuple[MissionState, TargetRecord]:
-    record = TargetRecord(
-        make_target_id(tick.config.drone_id, state.next_serial),
-        candidate.x_m,
-        candidate.y_m,
-        candidate.z_m,
-        TargetStatus.SUSPECTED,
-        tick.config.drone_id,
+    """A record for a candidate that reached m frames: a known one there (a teammate's
+    dismissal, a lost teammate's suspicion) keeps its id; otherwise a new id."""
+    known = book.nearest(
+        state.targets, candidate.x_m, candidate.y_m, tick.config.association_radius_m
     )
-    state = replace(
-        state, targets=book.upsert(state.targets, record), next_serial=state.next_serial + 1
-    )
+    if known is not None:
+        record = replace(
+            known,
+            x_m=candidate.x_m,
+            y_m=candidate.y_m,
+            z_m=candidate.z_m,
+            status=TargetStatus.SUSPECTED,
+            orphaned=False,
+        )
+    else:
+        record = TargetRecord(
+            make_target_id(tick.config.drone_id, state.next_serial),
+            candidate.x_m,
+            candidate.y_m,
+            candidate.z_m,
+            TargetStatus.SUSPECTED,
+            tick.config.drone_id,
+        )
+        state = replace(state, next_serial=state.next_serial + 1)
+    state = replace(state, targets=book.upsert(state.targets, record))
     tick.alert(AlertKind.SUSPECTED, record, candidate.confidence)
     return state, record
 

@@ -177,6 +177,7 @@ class TargetRecord:
     pending: bool = False  # suspected by this drone while busy: to inspect next
     dismissed_by_me: bool = False
     abandoned: bool = False  # this drone gave up its ring (timeout): it does not rejoin
+    orphaned: bool = False  # suspected by a teammate since lost: anyone may inspect it again
 
     @property
     def ids(self) -> frozenset[str]:

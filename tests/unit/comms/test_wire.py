@@ -141,7 +141,7 @@ DROP_CASES: list[tuple[str, str, bytes]] = [
     ("alert on a state key", STATE_KEY, encode(alert())),
     ("other mission", "sar/m2/drone/2/state", encode(state())),
     ("unknown channel", "sar/m1/drone/2/selfie", encode(state())),
-    ("too large", STATE_KEY, b" " * 300_000),
+    ("too large", STATE_KEY, b" " * 1_100_000),
 ]
 EXPECTED_REASON = {
     "random bytes": DropReason.NOT_JSON,

@@ -198,3 +198,17 @@ def test_operator_command_while_link_lost_is_carried_out_when_it_is_back(
     assert runner.phase is Phase.LINK_LOST
     runner.tick(own=own(40.0, 0.0, ALT_M))
     assert runner.phase is expected
+
+
+def test_a_lost_teammates_open_suspicion_can_be_inspected_by_others() -> None:
+    runner = _in_phase(Phase.PATROL)
+    tid = make_target_id(2, 1)
+    runner.tick(alerts=(alert(AlertKind.SUSPECTED, tid, *TARGET, sender=2),))
+    for _ in range(10):  # drone 2 is on it: this drone does not start Phase 2 there
+        runner.tick(detections=(seen(*TARGET),))
+    assert runner.phase is Phase.PATROL
+    runner.tick(lost_teammates=(2,))
+    for _ in range(CONFIG.confirmation_frames):
+        runner.tick(detections=(seen(*TARGET),))
+    assert runner.phase is Phase.INSPECT
+    assert runner.outputs[-1].target_id == tid  # the same target, under its first id

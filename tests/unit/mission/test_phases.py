@@ -301,3 +301,15 @@ def test_a_target_identified_by_teammates_ends_an_inspection() -> None:
     assert runner.phase is Phase.PATROL
     assert runner.state.targets[0].target_id == tid  # T001 < T004
     assert runner.state.targets[0].status is TargetStatus.IDENTIFIED
+
+
+def test_a_teammates_dismissal_does_not_stop_this_drone_from_looking() -> None:
+    runner = patrolling(CONFIG)
+    tid = make_target_id(2, 5)
+    runner.tick(alerts=(alert(AlertKind.DISMISSED, tid, *TARGET, sender=2),))
+    trigger(runner)
+    assert runner.phase is Phase.INSPECT and runner.outputs[-1].target_id == tid
+    orbit(runner, lambda i: (seen(*TARGET),))
+    assert runner.phase is Phase.IDENTIFY
+    (confirmed,) = runner.alerts(AlertKind.CONFIRMED)
+    assert confirmed.target_id == tid
