@@ -352,15 +352,19 @@ class Bus:
             raise BusError("the bus is closed")
 
     def put(self, key: str, payload: bytes, *, express: bool = False) -> None:
-        """Publish `payload` on `key` (a declared publisher per key, reused). Does not block."""
+        """Publish `payload` on `key` (a declared publisher per key, reused). Does not block
+        (congestion control DROP). Raises BusError if the bus is closed or zenoh refuses."""
         self._check_open()
-        publisher = self._publishers.get(key)
-        if publisher is None:
-            publisher = self._session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.DROP, express=express
-            )
-            self._publishers[key] = publisher
-        publisher.put(payload)
+        try:
+            publisher = self._publishers.get(key)
+            if publisher is None:
+                publisher = self._session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.DROP, express=express
+                )
+                self._publishers[key] = publisher
+            publisher.put(payload)
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot publish on {key}: {exc}") from exc
 
     def subscribe(
         self, key_expr: str, mode: QueueMode = QueueMode.FIFO, maxsize: int = 256

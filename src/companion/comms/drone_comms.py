@@ -27,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 
-from swarmcore.bus import Bus, BusSample, LivelinessChange, QueueMode, Subscription
+from swarmcore.bus import Bus, BusError, BusSample, LivelinessChange, QueueMode, Subscription
 from swarmcore.clock import Clock
 from swarmcore.logsetup import RateLimitedLog
 from swarmcore.wire import (
@@ -105,6 +105,7 @@ class DroneComms:
         self._seq = 0
         self._subscriptions: list[Subscription[WireModel]] = []
         self.received_states = 0
+        self._publish_failures = 0
 
     # -- out -----------------------------------------------------------------------------
 
@@ -138,7 +139,14 @@ class DroneComms:
         while True:
             state = source()
             if state is not None:
-                self.publish_state(state)
+                try:
+                    self.publish_state(state)
+                except BusError as exc:  # the bus going away must not stop the caller
+                    self._publish_failures += 1
+                    with self._log_lock:
+                        self._log.warning(
+                            "publish", self.clock.now_s(), "drone %d: %s", self.drone_id, exc
+                        )
             next_s += period_s
             now_s = self.clock.now_s()
             if next_s < now_s:  # fell behind: do not burst to catch up

@@ -27,7 +27,7 @@ def _say(line: str) -> None:
 
 
 async def _main(args: argparse.Namespace) -> None:
-    config = BusConfig(listen=[args.listen], connect=args.connect)
+    config = BusConfig(listen=[args.listen], connect=args.connect, lease_ms=args.lease_ms)
     clock = ScaledClock()
     async with Bus.open(config) as bus:
         comms = DroneComms(bus, Keys(args.mission), args.id, clock, state_rate_hz=20.0)
@@ -96,6 +96,7 @@ def main() -> None:
     parser.add_argument("--mission", required=True)
     parser.add_argument("--listen", required=True)
     parser.add_argument("--connect", action="append", default=[])
+    parser.add_argument("--lease-ms", type=int, default=None)
     with contextlib.suppress(SystemExit):  # stdin closed: the test is done with us
         asyncio.run(_main(parser.parse_args()))
 

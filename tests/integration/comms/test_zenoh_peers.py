@@ -8,6 +8,7 @@ import contextlib
 import json
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import AsyncIterator, Callable
@@ -83,7 +84,10 @@ class PeerProcess:
 
 
 @contextlib.asynccontextmanager
-async def peer_process(drone_id: int, listen: str, connect: str) -> AsyncIterator[PeerProcess]:
+async def peer_process(
+    drone_id: int, listen: str, connect: str, lease_ms: int | None = None
+) -> AsyncIterator[PeerProcess]:
+    lease = ["--lease-ms", str(lease_ms)] if lease_ms else []
     proc = await asyncio.create_subprocess_exec(
         sys.executable,
         "-m",
@@ -96,6 +100,7 @@ async def peer_process(drone_id: int, listen: str, connect: str) -> AsyncIterato
         listen,
         "--connect",
         connect,
+        *lease,
         cwd=ROOT,
         stdin=asyncio.subprocess.PIPE,
         stdout=asyncio.subprocess.PIPE,
@@ -112,11 +117,15 @@ async def peer_process(drone_id: int, listen: str, connect: str) -> AsyncIterato
 
 
 @contextlib.asynccontextmanager
-async def local_drone(listen: str, drone_id: int = 1) -> AsyncIterator[DroneComms]:
+async def local_drone(
+    listen: str, drone_id: int = 1, stale_after_s: float = 1.0
+) -> AsyncIterator[DroneComms]:
     """Drone `drone_id`'s comms on a session of this process, publishing its state at 20 Hz."""
     clock = ScaledClock()
     async with Bus.open(BusConfig(listen=[listen])) as bus:
-        comms = DroneComms(bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=1.0)
+        comms = DroneComms(
+            bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=stale_after_s
+        )
 
         def my_state() -> DroneState:
             return DroneState(
@@ -187,7 +196,10 @@ async def test_killed_peer_is_seen_vanishing_through_liveliness(
     unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
-    async with local_drone(ep(port_1)) as me, peer_process(2, ep(port_2), ep(port_1)) as peer:
+    async with (
+        local_drone(ep(port_1), stale_after_s=5.0) as me,
+        peer_process(2, ep(port_2), ep(port_1)) as peer,
+    ):
         await wait_until(lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0, "drone 2")
         me.drain_peer_events()
         peer.proc.kill()  # SIGKILL: no goodbye from its session
@@ -199,8 +211,35 @@ async def test_killed_peer_is_seen_vanishing_through_liveliness(
         assert [e.drone_id for e in vanished] == [2]
         assert vanished[0].last_state is not None and vanished[0].last_state.sender == 2
         assert 2 not in me.peers()
-        # far sooner than the 1 s staleness or the 10 s lease: the closed link tells
+        # far sooner than the 5 s staleness or the 10 s lease: the closed link tells
         assert noticed_after_s < 1.0
+
+
+@pytest.mark.slow
+async def test_frozen_peer_goes_stale_then_vanishes_after_its_lease(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
+    async with (
+        local_drone(ep(port_1), stale_after_s=0.5) as me,
+        peer_process(2, ep(port_2), ep(port_1), lease_ms=2000) as peer,
+    ):
+        await wait_until(lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0, "drone 2")
+        me.drain_peer_events()
+        os.kill(peer.proc.pid, signal.SIGSTOP)  # frozen: its link stays open, it says nothing
+        try:
+            frozen_at = time.monotonic()
+            await wait_until(lambda: 2 not in me.peers(), 5.0, "drone 2's state to go stale")
+            stale_after_s = time.monotonic() - frozen_at
+            assert 2 in me.alive_peers  # its session still holds the token ...
+            await wait_until(lambda: 2 not in me.alive_peers, 10.0, "the lease to expire")
+            vanished_after_s = time.monotonic() - frozen_at
+        finally:
+            os.kill(peer.proc.pid, signal.SIGCONT)
+        kinds = [e.kind for e in me.drain_peer_events() if e.drone_id == 2]
+        assert kinds == [PeerEventKind.STALE, PeerEventKind.VANISHED]
+        assert stale_after_s < 1.5
+        assert 1.0 < vanished_after_s < 6.0  # ... until the 2 s lease runs out
 
 
 @pytest.mark.slow
