@@ -126,43 +126,58 @@ def compose(
 ) -> Composed:
     """Each task's contribution to u (highest priority first); u is their sum."""
     eps = damping_threshold
+    strict = composition is Composition.STRICT
     contributions: list[list[float]] = []
     pivots: list[tuple[float, ...]] = []
     stacked: list[tuple[list[float], float]] = []  # STRICT: basis of all rows so far
+    full_rank = 0  # how many stacked directions have weight 1: at 4 nothing is left below
     own_projectors: list[list[tuple[list[float], float]]] = []  # PAPER_EQ7: one per task
     for term in terms:
         a = term.activation
-        rows, rates = _normalized(term)
-        if not rows or a <= 0.0:
+        if a <= 0.0 or (strict and full_rank == 4):
             contributions.append([0.0, 0.0, 0.0, 0.0])
             pivots.append(())
             continue
-        x, own = _own_solution(rows, rates, eps)
-        if composition is Composition.STRICT:
+        if term.orthonormal:  # the task vouches for unit, mutually orthogonal rows
+            rows = [list(row) for row in term.jacobian]
+            x = [0.0, 0.0, 0.0, 0.0]
+            for row, rate in zip(rows, term.rate, strict=True):
+                x[0] += row[0] * rate
+                x[1] += row[1] * rate
+                x[2] += row[2] * rate
+                x[3] += row[3] * rate
+            own = [(row, 1.0) for row in rows]
+        else:
+            rows, rates = _normalized(term)
+            if not rows:
+                contributions.append([0.0, 0.0, 0.0, 0.0])
+                pivots.append(())
+                continue
+            x, own = _own_solution(rows, rates, eps)
+        task_pivots: list[float] = []
+        if strict:
             delta = _project(x, stacked)
-            task_pivots = []
             for row in rows:
-                res = row
-                for b, _ in stacked:
-                    c = b[0] * row[0] + b[1] * row[1] + b[2] * row[2] + b[3] * row[3]
-                    res = [
-                        res[0] - c * b[0],
-                        res[1] - c * b[1],
-                        res[2] - c * b[2],
-                        res[3] - c * b[3],
-                    ]
-                s = math.sqrt(res[0] * res[0] + res[1] * res[1] + res[2] * res[2] + res[3] * res[3])
-                task_pivots.append(s)
-                if s > DEPENDENT_PIVOT:
-                    stacked.append(
-                        ([res[0] / s, res[1] / s, res[2] / s, res[3] / s], a * _weight(s, eps))
-                    )
+                r0, r1, r2, r3 = row
+                for b, _ in stacked:  # modified Gram-Schmidt
+                    c = b[0] * r0 + b[1] * r1 + b[2] * r2 + b[3] * r3
+                    r0 -= c * b[0]
+                    r1 -= c * b[1]
+                    r2 -= c * b[2]
+                    r3 -= c * b[3]
+                piv = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+                task_pivots.append(piv)
+                if piv > DEPENDENT_PIVOT:
+                    w = a * _weight(piv, eps)
+                    stacked.append(([r0 / piv, r1 / piv, r2 / piv, r3 / piv], w))
+                    if w == 1.0:
+                        full_rank += 1
         else:
             delta = x
             for projector in reversed(own_projectors):  # N_1 N_2 ... N_(k-1) x
                 delta = _project(delta, projector)
-            own_projectors.append([(q, a * _weight(s, eps)) for q, s in own])
-            task_pivots = [s for _, s in own]
+            own_projectors.append([(q, a * _weight(piv, eps)) for q, piv in own])
+            task_pivots = [piv for _, piv in own]
         contributions.append([a * delta[0], a * delta[1], a * delta[2], a * delta[3]])
         pivots.append(tuple(task_pivots))
     return Composed(contributions, pivots)

@@ -58,6 +58,8 @@ def assert_jacobian(task: Task, p: Vec4) -> None:
     term = task.term(p)
     np.testing.assert_allclose(np.array(term.jacobian, dtype=float), analytic, atol=1e-12)
     assert len(term.rate) == task.dim and len(term.error) == task.dim
+    if term.orthonormal:  # the composer's fast path trusts this claim: check it
+        np.testing.assert_allclose(analytic @ analytic.T, np.eye(task.dim), atol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)

@@ -23,6 +23,9 @@ class TaskTerm(NamedTuple):
     rate: tuple[float, ...]
     error: tuple[float, ...]
     activation: float = 1.0
+    orthonormal: bool = False
+    """The task vouches that its rows are unit vectors, mutually orthogonal (the composer then
+    skips normalizing and orthogonalizing them within the task)."""
 
 
 class Task(Protocol):

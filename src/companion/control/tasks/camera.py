@@ -73,4 +73,4 @@ class CameraYawTask:
         e = wrap_pi(bearing_rad(p[0], p[1], target) - p[3])
         fade = min(1.0, rho / MIN_RANGE_M)
         rate = bearing_rate_rad_s(p[0], p[1], self.vx_m_s, self.vy_m_s, target) * fade
-        return TaskTerm(self.name, (E4,), (rate + self.k_1_s * fade * e,), (e,))
+        return TaskTerm(self.name, (E4,), (rate + self.k_1_s * fade * e,), (e,), 1.0, True)

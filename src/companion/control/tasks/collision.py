@@ -86,7 +86,8 @@ class CollisionTask:
         closing = rx * self.n_vel[0] + ry * self.n_vel[1] + rz * self.n_vel[2]
         depth = self.sigma_ca_m - sigma
         rate = max(closing, 0.0) + self.k_1_s * max(depth, 0.0)
-        return TaskTerm(self.name, ((rx, ry, rz, 0.0),), (rate,), (depth,), self.activation(sigma))
+        row = (rx, ry, rz, 0.0)
+        return TaskTerm(self.name, (row,), (rate,), (depth,), self.activation(sigma), True)
 
 
 class YieldTask:
@@ -137,4 +138,4 @@ class YieldTask:
 
     def term(self, p: Vec4) -> TaskTerm:
         row = (self.direction[0], self.direction[1], 0.0, 0.0)
-        return TaskTerm(self.name, (row,), (self.speed_m_s,), (0.0,), self.activation_value)
+        return TaskTerm(self.name, (row,), (self.speed_m_s,), (0.0,), self.activation_value, True)

@@ -70,7 +70,7 @@ class BoundaryTask:
     def term(self, p: Vec4) -> TaskTerm:
         d, row = self._distance(p)
         return TaskTerm(
-            self.name, (row,), (self.k_1_s * (self.margin_m - d),), (d,), self.activation(d)
+            self.name, (row,), (self.k_1_s * (self.margin_m - d),), (d,), self.activation(d), True
         )
 
 

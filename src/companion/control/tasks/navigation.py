@@ -57,7 +57,7 @@ class PositionTask:
             if speed > cap:
                 s = cap / speed
                 vx, vy, vz = vx * s, vy * s, vz * s
-        return TaskTerm(self.name, (E1, E2, E3), (vx, vy, vz), (ex, ey, ez))
+        return TaskTerm(self.name, (E1, E2, E3), (vx, vy, vz), (ex, ey, ez), 1.0, True)
 
 
 class YawTask:
@@ -82,4 +82,5 @@ class YawTask:
 
     def term(self, p: Vec4) -> TaskTerm:
         e = wrap_pi(self.yaw_d_rad - p[3])
-        return TaskTerm(self.name, (E4,), (self.yaw_rate_d_rad_s + self.k_1_s * e,), (e,))
+        rate = self.yaw_rate_d_rad_s + self.k_1_s * e
+        return TaskTerm(self.name, (E4,), (rate,), (e,), 1.0, True)

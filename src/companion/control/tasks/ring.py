@@ -111,6 +111,8 @@ class RingShapeTask:
             ((ex, ey, 0.0, 0.0), E3),
             (radial + target_radial, self.k_alt_1_s * e_z),
             (e_r, e_z),
+            1.0,
+            True,
         )
 
 
