@@ -37,6 +37,9 @@ logger = logging.getLogger(__name__)
 
 Progress = Callable[[str, int, int], None]
 
+GRID_M = 1e-4
+"""Regions are snapped to this grid (the plan stores coordinates to 0.1 mm)."""
+
 
 @dataclass(frozen=True, slots=True)
 class PlanOptions:
@@ -195,7 +198,10 @@ def plan_local(
             if blocked.contains(ShapelyPoint(s)):
                 raise PlanError(f"start point {i + 1} (drone {sysids[i]}) is inside a no-fly zone")
 
-    regions = partition(flyable, n_drones, progress)
+    # On a 0.1 mm grid (what the plan stores) shared cut edges are exactly shared, which keeps
+    # later overlay operations (coverage, metrics, users' GIS) robust.
+    flyable = _snap(flyable)
+    regions = [_snap(r) for r in partition(flyable, n_drones, progress)]
     if starts is None:
         order = sorted(
             range(n_drones), key=lambda j: (regions[j].centroid.x, regions[j].centroid.y)
@@ -283,6 +289,15 @@ def plan_local(
         },
     )
     return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all)
+
+
+def _snap(poly: Polygon) -> Polygon:
+    snapped = shapely.set_precision(poly, GRID_M)
+    if not isinstance(snapped, Polygon) or snapped.is_empty:
+        return poly
+    # Rebuilt from its coordinates: a set_precision result keeps the grid as its precision model
+    # and later operations (a 1 um buffer) would collapse on it.
+    return Polygon(snapped.exterior.coords, [h.coords for h in snapped.interiors])
 
 
 def _component_with_all(free: BaseGeometry, starts: list[Point]) -> Polygon:

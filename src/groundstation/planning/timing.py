@@ -2,10 +2,11 @@
 
 Each straight leg is flown accelerate / cruise / decelerate (a triangle when the leg is too short
 to reach cruise speed) with the camera facing the direction of travel; at every corner the drone
-slows to a stop and turns on the spot at the yaw rate, then sets off along the next leg. Nearly
-straight corners (under `STRAIGHT_DEG`) are dropped from the path first, so the drone does not stop
-for them. Position is continuous, the speed never exceeds the cruise speed, and the acceleration
-never exceeds `max_accel_m_s2`.
+slows to a stop and turns on the spot at the yaw rate, then sets off along the next leg.
+Collinear points (off the line by under `COLLINEAR_M`) are dropped from the path first, so the
+drone does not stop for them. Position is continuous; the speed never exceeds the cruise speed
+and the acceleration never exceeds `max_accel_m_s2` (up to the rounding of the stored knots,
+0.1 mm and 0.1 ms: well under 0.1 %).
 """
 
 from __future__ import annotations
@@ -16,11 +17,15 @@ from groundstation.planning.routing import Point
 from swarmcore.frames import wrap_pi
 from swarmcore.plan import Knot
 
-STRAIGHT_DEG = 0.5
+COLLINEAR_M = 1e-3
 
 
 def simplify(points: list[Point]) -> list[Point]:
-    """The path without repeated points and without nearly straight corners."""
+    """The path without repeated points and without collinear corners.
+
+    A corner is dropped only if it lies within `COLLINEAR_M` of the straight line that replaces
+    it (dropping a real corner could cut across a no-fly zone's edge).
+    """
     pts: list[Point] = []
     for p in points:
         if not pts or math.dist(pts[-1], p) > 1e-6:
@@ -28,13 +33,23 @@ def simplify(points: list[Point]) -> list[Point]:
     out: list[Point] = pts[:1]
     for i in range(1, len(pts) - 1):
         a, b, c = out[-1], pts[i], pts[i + 1]
-        h0 = math.atan2(b[1] - a[1], b[0] - a[0])
-        h1 = math.atan2(c[1] - b[1], c[0] - b[0])
-        if abs(wrap_pi(h1 - h0)) >= math.radians(STRAIGHT_DEG):
+        if _off_chord_m(a, b, c) > COLLINEAR_M:
             out.append(b)
     if len(pts) > 1:
         out.append(pts[-1])
     return out
+
+
+def _off_chord_m(a: Point, b: Point, c: Point) -> float:
+    """Distance of b from the segment a-c (b is dropped if this is tiny and b lies between)."""
+    ax, ay = c[0] - a[0], c[1] - a[1]
+    length2 = ax * ax + ay * ay
+    if length2 == 0.0:
+        return math.dist(a, b)
+    u = ((b[0] - a[0]) * ax + (b[1] - a[1]) * ay) / length2
+    if not 0.0 <= u <= 1.0:
+        return math.inf  # b is a reversal, not a point on the way
+    return abs(ax * (b[1] - a[1]) - ay * (b[0] - a[0])) / math.sqrt(length2)
 
 
 def knots_for_path(
