@@ -484,7 +484,7 @@ class VehicleCore:
         s = self.state
         previous = self.mode
         self.mode = mode
-        self.hold_target = (s.north_m, s.east_m, s.down_m if not s.on_ground else 0.0)
+        self.hold_target = self._stopping_point()
         self.hold_yaw_rad = s.yaw_rad
         if mode.behaviour is Behaviour.EXTERNAL:
             self.guided_stopped = False
@@ -500,6 +500,17 @@ class VehicleCore:
         if mode.behaviour is Behaviour.LAND:
             self.land_point = (s.north_m, s.east_m)
         _log.info("mode %s -> %s (%s)", previous.name, mode.name, reason)
+
+    def _stopping_point(self) -> Vec3:
+        """Where the vehicle comes to rest if it brakes now (the hold point of a hold)."""
+        s = self.state
+        if s.on_ground:
+            return (s.north_m, s.east_m, 0.0)
+        lim = self.kin.limits
+        speed = math.sqrt(s.vn_m_s**2 + s.ve_m_s**2 + s.vd_m_s**2)
+        lead_s = lim.velocity_tau_s + speed / (2.0 * lim.max_accel_m_s2)
+        return (s.north_m + s.vn_m_s * lead_s, s.east_m + s.ve_m_s * lead_s,
+                min(0.0, s.down_m + s.vd_m_s * lead_s))
 
     def _cmd_takeoff(self, alt_param: float, now_s: float,
                      extra: list[MAVLinkMessage]) -> Refusal:
@@ -745,10 +756,9 @@ class VehicleCore:
             return []
         if (sp is not None and sp.is_velocity and not self.guided_stopped
                 and now_s - sp.time_s > self.params["GUID_TIMEOUT"]):
-            s = self.state
             self.guided_stopped = True
-            self.hold_target = s.position_ned_m
-            self.hold_yaw_rad = s.yaw_rad
+            self.hold_target = self._stopping_point()
+            self.hold_yaw_rad = self.state.yaw_rad
             self.setpoint = None
             _log.info("GUIDED velocity target timed out: stopping")
         return []

@@ -18,9 +18,9 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-from sim_vehicle_stub.truth import read_truth_log  # noqa: E402
+from sim_vehicle_stub.truth import read_truth_log
 
 M = mavutil.mavlink
 PX4_OFFBOARD = 6 << 16
@@ -160,13 +160,20 @@ class RawClient:
         )
 
     def stream_velocity(self, vn: float, ve: float, vd: float, wall_s: float,
-                        rate_hz: float = 20.0) -> None:
-        """Send velocity setpoints at rate_hz (wall) for wall_s, reading meanwhile."""
+                        rate_hz: float = 50.0, frame: int = M.MAV_FRAME_LOCAL_NED) -> list[Any]:
+        """Send velocity setpoints at about rate_hz (wall) for wall_s; returns what arrived."""
         period = 1.0 / rate_hz
+        received: list[Any] = []
         end = time.monotonic() + wall_s
-        while time.monotonic() < end:
-            self.velocity(vn, ve, vd)
-            self.conn.recv_match(blocking=True, timeout=period)
+        next_send = time.monotonic()
+        while (now := time.monotonic()) < end:
+            if now >= next_send:
+                self.velocity(vn, ve, vd, frame=frame)
+                next_send = now + period
+            msg = self.conn.recv_match(blocking=True, timeout=max(0.0, next_send - now))
+            if msg is not None and msg.get_srcSystem() == self.target:
+                received.append(msg)
+        return received
 
     def wait_ready(self, timeout_s: float = 10.0) -> None:
         gps = M.MAV_SYS_STATUS_SENSOR_GPS

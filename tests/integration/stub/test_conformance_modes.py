@@ -1,0 +1,186 @@
+"""Stub conformance with raw pymavlink: PX4 OFFBOARD and ArduPilot GUIDED rules, timeouts,
+setpoint validation, duplicate commands, RTL and the low-battery failsafe."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tests.integration.stub.stubproc import (
+    AP_GUIDED,
+    AP_LOITER,
+    AP_RTL,
+    PX4_LOITER,
+    PX4_OFFBOARD,
+    PX4_RTL,
+    M,
+    RawClient,
+    stub_args,
+)
+
+pytestmark = pytest.mark.integration
+
+
+def _px4_offboard_airborne(client: RawClient, climb_wall_s: float = 0.4) -> None:
+    client.wait_ready()
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    client.stream_velocity(0, 0, 0, wall_s=0.3)  # 3 s simulated of neutral setpoints
+    assert client.set_mode_px4(6) == M.MAV_RESULT_ACCEPTED
+    client.stream_velocity(0, 0, -2.0, wall_s=climb_wall_s)
+
+
+def test_px4_offboard_needs_a_prior_stream_then_fails_over_to_hold(stubs, clients,
+                                                                   unused_udp_port):
+    client = clients(unused_udp_port)
+    stub = stubs(stub_args(unused_udp_port, speedup=5.0))
+    client.wait_ready()
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    # no setpoints yet: refused
+    assert client.set_mode_px4(6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    # a single setpoint is not a stream
+    client.velocity(0, 0, 0)
+    assert client.set_mode_px4(6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    # setpoints outside OFFBOARD are ignored: the vehicle stays on the ground
+    client.stream_velocity(0, 0, -2.0, wall_s=0.4)
+    assert client.local_position().z == 0.0
+    assert client.set_mode_px4(6) == M.MAV_RESULT_ACCEPTED
+    received = client.stream_velocity(1.0, 0.0, -2.0, wall_s=0.8)  # 4 s simulated
+    modes = {m.custom_mode for m in received if m.get_type() == "HEARTBEAT"}
+    assert modes == {PX4_OFFBOARD}
+    lpn = [m for m in received if m.get_type() == "LOCAL_POSITION_NED"][-1]
+    assert lpn.z < -4.0 and lpn.x > 2.0
+    assert lpn.vx == pytest.approx(1.0, abs=0.1)
+    # stop streaming: after COM_OF_LOSS_T (1 s) the vehicle holds
+    client.wait("STATUSTEXT", 1.0, lambda m: "offboard lost" in m.text)
+    client.wait_mode(PX4_LOITER, timeout_s=1.0)
+    client.collect(0.3)
+    held = client.local_position()
+    assert held.x > 4.0  # it stopped where it was, it did not go back
+    client.collect(0.3)
+    later = client.local_position()
+    assert math.dist((held.x, held.y, held.z), (later.x, later.y, later.z)) < 0.1
+    records = stub.truth()
+    assert "OFFBOARD" in {r["mode"] for r in records}
+
+
+def test_px4_offboard_body_frame_and_refused_setpoints(stubs, clients, unused_udp_port):
+    client = clients(unused_udp_port)
+    stubs(stub_args(unused_udp_port, speedup=10.0))
+    _px4_offboard_airborne(client)
+    start = client.local_position()
+    # refused: NaN, infinite, too fast, unknown frame, partial mask; none moves the vehicle,
+    # and since none counts as a setpoint, the stream is lost and PX4 holds.
+    for _ in range(30):
+        client.velocity(math.nan, 0, 0)
+        client.velocity(math.inf, 0, 0)
+        client.velocity(500.0, 0, 0)
+        client.velocity(3.0, 0, 0, frame=M.MAV_FRAME_GLOBAL_INT)
+        client.velocity(3.0, 0, 0, mask=3575)  # vx alone (vy, vz ignored): partial
+        client.conn.recv_match(blocking=True, timeout=0.01)
+    client.wait_mode(PX4_LOITER, timeout_s=1.0)
+    held = client.local_position()
+    assert math.dist((start.x, start.y), (held.x, held.y)) < 0.5
+    # BODY_NED: forward is the heading (yaw 0 -> north)
+    client.stream_velocity(0, 0, 0, wall_s=0.2)
+    assert client.set_mode_px4(6) == 0
+    received = client.stream_velocity(2.0, 0.0, 0.0, wall_s=0.3, frame=M.MAV_FRAME_BODY_NED)
+    lpn = [m for m in received if m.get_type() == "LOCAL_POSITION_NED"][-1]
+    assert lpn.vx > 1.5 and abs(lpn.vy) < 0.2
+
+
+def test_ardupilot_guided_velocity_times_out_after_3_s_position_holds(stubs, clients,
+                                                                      unused_udp_port):
+    client = clients(unused_udp_port)
+    stub = stubs(stub_args(unused_udp_port, autopilot="ardupilot", speedup=5.0))
+    client.wait_ready()
+    assert client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                          50_000) == 0
+    assert client.set_mode_ap(AP_LOITER) == 0
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    client.velocity(0, 0, -2.0)  # outside GUIDED: ignored
+    client.collect(0.2)
+    assert client.local_position().z == 0.0
+    assert client.set_mode_ap(AP_GUIDED) == 0
+    assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == 0
+    client.local_position(timeout_s=5.0, predicate=lambda m: m.z < -2.8)
+    client.collect(0.2)
+    # one velocity target, never repeated: flown for GUID_TIMEOUT (3 s), then a stop
+    client.velocity(2.0, 0.0, 0.0)
+    moving = client.wait("LOCAL_POSITION_NED", 2.0, lambda m: m.vx > 1.9)
+    stopped = client.wait("LOCAL_POSITION_NED", 3.0,
+                          lambda m: m.time_boot_ms > moving.time_boot_ms + 3500 and abs(m.vx) < 0.05)
+    travelled = stopped.x
+    # 3 s at 2 m/s (less the spin-up, plus the stopping distance)
+    assert 5.0 <= travelled <= 7.5, travelled
+    client.collect(0.6)  # 3 s simulated more: still stopped, GUIDED
+    assert client.local_position().x == pytest.approx(travelled, abs=0.1)
+    hb = client.wait("HEARTBEAT")
+    assert hb.custom_mode == AP_GUIDED
+    # a position target has no timeout
+    client.position(travelled - 4.0, 3.0, -3.0)
+    client.collect(1.6)  # 8 s simulated
+    lpn = client.local_position()
+    assert lpn.x == pytest.approx(travelled - 4.0, abs=0.3)
+    assert lpn.y == pytest.approx(3.0, abs=0.3)
+    assert stub.alive()
+
+
+def test_retried_command_is_acknowledged_but_not_executed_twice(stubs, clients,
+                                                                unused_udp_port):
+    client = clients(unused_udp_port)
+    stub = stubs([*stub_args(unused_udp_port, speedup=5.0), "--truth-rate-hz", "50"])
+    client.wait_ready()
+    results = [client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, confirmation=c)
+               for c in (0, 1, 2)]
+    assert results == [0, 0, 0]
+    # a different command after it, then a retry-looking command with other params executes
+    assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0) == 0
+    assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 3, confirmation=1) == 0
+    client.wait_mode(PX4_LOITER)
+    client.collect(0.2)
+    assert stub.stop() == 0
+    executed = stub.truth()[-1]["commands_executed"]
+    assert executed == 3  # arm once, POSCTL, LOITER; the two arm retries were not run
+
+
+def test_px4_rtl_climbs_returns_and_lands(stubs, clients, unused_udp_port):
+    client = clients(unused_udp_port)
+    stub = stubs([*stub_args(unused_udp_port, speedup=10.0), "--param", "RTL_RETURN_ALT=12",
+                  "--param", "MPC_LAND_SPEED=2"])
+    _px4_offboard_airborne(client)
+    client.stream_velocity(4.0, 3.0, 0.0, wall_s=0.5)  # ~20 m away
+    assert client.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
+    client.wait_mode(PX4_RTL)
+    client.wait_armed(False, timeout_s=12.0)
+    records = stub.truth()
+    rtl = [r for r in records if r["mode"] == "AUTO.RTL"]
+    assert max(-r["down_m"] for r in rtl) == pytest.approx(12.0, abs=0.4)
+    assert records[-1]["landed"]
+    assert math.hypot(records[-1]["north_m"], records[-1]["east_m"]) < 0.6
+
+
+@pytest.mark.parametrize(("autopilot", "rtl_mode"), [("px4", PX4_RTL), ("ardupilot", AP_RTL)])
+def test_low_battery_triggers_rtl(stubs, clients, unused_udp_port, autopilot, rtl_mode):
+    client = clients(unused_udp_port)
+    # 30 mAh: hovering at ~15 A drains it in seconds of simulated time
+    stub = stubs([*stub_args(unused_udp_port, autopilot=autopilot, speedup=10.0),
+                  "--battery-mah", "30"])
+    client.wait_ready()
+    if autopilot == "px4":
+        _px4_offboard_airborne(client, climb_wall_s=0.1)
+        received = client.stream_velocity(0, 0, 0, wall_s=1.5)
+    else:
+        assert client.set_mode_ap(AP_GUIDED) == 0
+        assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == 0
+        received = client.collect(1.0)
+    heartbeats = [m for m in received if m.get_type() == "HEARTBEAT"]
+    rtl = [m for m in heartbeats if m.custom_mode == rtl_mode]
+    assert rtl, [m.custom_mode for m in heartbeats]
+    assert rtl[0].system_status == M.MAV_STATE_CRITICAL
+    texts = [m.text for m in received if m.get_type() == "STATUSTEXT"]
+    assert "Battery low: failsafe" in texts
+    entry = next(r for r in stub.truth() if r["mode"] in ("AUTO.RTL", "RTL"))
+    threshold = 0.07 if autopilot == "px4" else 0.2
+    assert entry["battery_remaining"] <= threshold + 0.01
