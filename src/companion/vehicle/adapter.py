@@ -282,7 +282,11 @@ class VehicleAdapter:
         while not self._closing:
             attempt += 1
             try:
-                self._transport = await self._open_transport()
+                transport = await self._open_transport()
+                if self._closing:  # closed while we were reconnecting
+                    await transport.close()
+                    return
+                self._transport = transport
                 self.reopens += 1
                 logger.info("link %s reopened (attempt %d)", self._spec, attempt)
                 return
