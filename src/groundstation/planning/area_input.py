@@ -229,6 +229,8 @@ def make_local(
     lats = [p[1] for p in all_pts]
     if max(lons) - min(lons) > 180.0:
         raise PlanError("the area crosses the antimeridian; a local tangent plane cannot hold it")
+    if starts:
+        _check_not_swapped(lons, lats, starts[0])
     if origin is None:
         origin = GeoPoint(0.5 * (min(lats) + max(lats)), 0.5 * (min(lons) + max(lons)), 0.0)
     plane = LocalTangentPlane(origin)
@@ -268,6 +270,21 @@ def make_local(
         start_pts = [local(w, p) for w, p, _ in geo.starts]
         sysids = [s for _, _, s in geo.starts]
     return LocalArea(origin, plane, area, no_fly, start_pts, sysids)
+
+
+def _check_not_swapped(lons: list[float], lats: list[float], start: GeoPoint) -> None:
+    """PlanError if the area is far from the start points but its [lat, lon] reading is near."""
+    plane = LocalTangentPlane(GeoPoint(start.lat_deg, start.lon_deg))
+    lon_c, lat_c = 0.5 * (min(lons) + max(lons)), 0.5 * (min(lats) + max(lats))
+    e, n, _ = plane.to_enu(GeoPoint(lat_c, lon_c))
+    if math.hypot(e, n) <= MAX_TANGENT_PLANE_RADIUS_M or not -90.0 <= lon_c <= 90.0:
+        return
+    e, n, _ = plane.to_enu(GeoPoint(lon_c, lat_c))
+    if math.hypot(e, n) <= MAX_TANGENT_PLANE_RADIUS_M:
+        raise PlanError(
+            "area coordinates look swapped: read as GeoJSON [longitude, latitude] the area is far "
+            "from the start points, read as [latitude, longitude] it is next to them"
+        )
 
 
 def parse_starts(text: str) -> list[GeoPoint]:
