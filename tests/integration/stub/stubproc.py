@@ -72,13 +72,15 @@ class RawClient:
     """A ground-station-like pymavlink endpoint listening on 127.0.0.1:port."""
 
     def __init__(self, port: int, source_system: int = 255, signing_key: bytes | None = None,
-                 target_system: int = 1) -> None:
+                 target_system: int = 1, check_inbound: bool = True) -> None:
         self.conn = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{port}", source_system=source_system, source_component=190
         )
         self.target = target_system
         if signing_key is not None:
-            self.conn.setup_signing(signing_key, sign_outgoing=True)
+            accept_all = None if check_inbound else (lambda _mav, _msg_id: True)
+            self.conn.setup_signing(signing_key, sign_outgoing=True,
+                                    allow_unsigned_callback=accept_all)
 
     @property
     def mav(self) -> Any:

@@ -108,8 +108,10 @@ def test_ardupilot_guided_velocity_times_out_after_3_s_position_holds(stubs, cli
     # one velocity target, never repeated: flown for GUID_TIMEOUT (3 s), then a stop
     client.velocity(2.0, 0.0, 0.0)
     moving = client.wait("LOCAL_POSITION_NED", 2.0, lambda m: m.vx > 1.9)
-    stopped = client.wait("LOCAL_POSITION_NED", 3.0,
-                          lambda m: m.time_boot_ms > moving.time_boot_ms + 3500 and abs(m.vx) < 0.05)
+    stopped = client.wait(
+        "LOCAL_POSITION_NED", 3.0,
+        lambda m: m.time_boot_ms > moving.time_boot_ms + 3500 and abs(m.vx) < 0.05,
+    )
     travelled = stopped.x
     # 3 s at 2 m/s (less the spin-up, plus the stopping distance)
     assert 5.0 <= travelled <= 7.5, travelled
