@@ -1,0 +1,141 @@
+"""The companion's configuration: a YAML file, then command-line flags, then `--set key=value`.
+
+    sysid: 1
+    link: /dev/ttyAMA0,921600          # the autopilot (pymavlink connection string)
+    plan: /var/lib/sar/plan            # a plan directory (plan.yaml) or file
+    log_dir: /var/log/sar
+    signing_key_file: /etc/sar/mavlink.key   # 32-byte key as 64 hex digits; absent: no signing
+    scenario: null                     # simulated detector scenario (simulation only)
+    wait_for_start: false              # true: wait for a MissionStart from the ground station
+    control_rate_hz: 20
+    bus:                               # zenoh (swarmcore.bus.BusConfig); default: loopback only
+      mode: peer
+      listen: [tcp/0.0.0.0:7447]
+      multicast_scouting: true
+      multicast_interface: wlan0
+
+Defaults never leave the machine: the bus listens on 127.0.0.1 with multicast scouting off.
+Field settings come from a file (see deploy/).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from swarmcore.bus import BusConfig
+from swarmcore.errors import ConfigError
+from swarmcore.linkspec import parse_link
+
+
+class AgentConfig(BaseModel):
+    """Everything one companion needs besides its plan. Times in seconds, rates in Hz."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    sysid: int = Field(ge=1, le=255, description="MAVLink system id of this drone's autopilot")
+    link: str = Field(description="the autopilot link, e.g. udpin:127.0.0.1:14540")
+    plan: Path | None = Field(default=None, description="plan directory or plan.yaml")
+    log_dir: Path = Field(default=Path("logs"), description="flight log and .tlog go here")
+    signing_key_file: Path | None = Field(
+        default=None, description="MAVLink 2 signing key (64 hex digits); absent: unsigned"
+    )
+    scenario: Path | None = Field(
+        default=None, description="simulated detector scenario (YAML); absent: no detector"
+    )
+    wait_for_start: bool = Field(
+        default=False, description="wait for a MissionStart from the ground station"
+    )
+    control_rate_hz: float = Field(default=20.0, gt=1.0, le=100.0)
+    state_rate_hz: float = Field(default=10.0, gt=0.0, le=50.0)
+    peer_stale_after_s: float = Field(default=2.0, gt=0.0)
+    ready_timeout_s: float = Field(default=120.0, gt=0.0, description="vehicle readiness wait")
+    takeoff_altitude_m: float | None = Field(
+        default=None, gt=0.0, description="takeoff altitude; default: the plan's altitude"
+    )
+    detector_seed: int | None = Field(default=None, description="simulated detector seed")
+    exit_when_landed: bool = Field(default=True, description="stop the agent after landing")
+    bus: BusConfig = Field(default_factory=BusConfig)
+
+    @field_validator("link")
+    @classmethod
+    def _check_link(cls, link: str) -> str:
+        parse_link(link)  # LinkSpecError (a ConfigError) says what is wrong
+        return link
+
+    def signing_key(self) -> bytes | None:
+        if self.signing_key_file is None:
+            return None
+        try:
+            text = self.signing_key_file.read_text().strip()
+        except OSError as exc:
+            raise ConfigError(f"cannot read signing key {self.signing_key_file}: {exc}") from None
+        try:
+            key = bytes.fromhex(text)
+        except ValueError:
+            raise ConfigError(f"signing key {self.signing_key_file} is not hex") from None
+        if len(key) != 32:
+            raise ConfigError(f"signing key {self.signing_key_file} is {len(key)} bytes, not 32")
+        return key
+
+
+def _set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
+    node = data
+    *parents, leaf = dotted.split(".")
+    for name in parents:
+        child = node.setdefault(name, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {dotted}: {name} is not a section")
+        node = child
+    node[leaf] = value
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """`--set key=value` items (dotted keys for sections; values parsed as YAML scalars)."""
+    data: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            value = yaml.safe_load(text) if text else ""
+        except yaml.YAMLError:
+            value = text
+        _set_path(data, key.strip(), value)
+    return data
+
+
+def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in top.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_config(
+    path: Path | None, flags: dict[str, Any], overrides: list[str] | None = None
+) -> AgentConfig:
+    """The file (if any), then the flags that were given (not None), then `--set` items."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(f"cannot read configuration {path}: {exc}") from None
+        if loaded is not None and not isinstance(loaded, dict):
+            raise ConfigError(f"configuration {path} is not a mapping")
+        data = loaded or {}
+    data = _merge(data, {k: v for k, v in flags.items() if v is not None})
+    data = _merge(data, parse_overrides(overrides or []))
+    try:
+        return AgentConfig.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "configuration"
+        raise ConfigError(f"bad configuration: {where}: {first['msg']}") from None
