@@ -317,7 +317,7 @@ def _patrol(state: MissionState, tick: _Tick) -> _Result:
         return _start_inspection(state, tick, triggered)
     clock = state.patrol_clock
     assert clock is not None
-    if not clock.running:
+    if not clock.running and clock.tau_paused_s < patrol.end_time_s:  # rejoin, unless done
         (x_m, y_m, z_m, yaw_rad), _ = patrol.sample(clock.tau_paused_s)
         if math.dist(_own_xyz(own), (x_m, y_m, z_m)) > config.rejoin_tolerance_m:
             objective = Objective.goto(x_m, y_m, z_m, yaw_rad=yaw_rad)

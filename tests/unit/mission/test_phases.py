@@ -313,3 +313,39 @@ def test_a_teammates_dismissal_does_not_stop_this_drone_from_looking() -> None:
     assert runner.phase is Phase.IDENTIFY
     (confirmed,) = runner.alerts(AlertKind.CONFIRMED)
     assert confirmed.target_id == tid
+
+
+def test_dismissal_goes_to_a_pending_target_and_patrol_end_waits_for_pending_ones() -> None:
+    from dataclasses import replace
+
+    from companion.mission import TargetRecord
+
+    second = (60.0, -5.0)
+    runner = patrolling(CONFIG)
+    trigger(runner)
+
+    def frames(i: int) -> tuple[Detection, ...]:
+        return (seen(*second),) if i < 10 else ()  # the first never again: a false positive
+
+    orbit(runner, frames)  # both orbits, one after the other
+    t1, t2 = make_target_id(1, 1), make_target_id(1, 2)
+    kinds = [(a.kind, a.target_id) for a in runner.alerts()]
+    assert kinds == [
+        (AlertKind.SUSPECTED, t1),
+        (AlertKind.SUSPECTED, t2),
+        (AlertKind.DISMISSED, t1),
+        (AlertKind.DISMISSED, t2),
+    ]
+    assert any(f"next: pending {t2}" in e for e in runner.events("mission"))
+    assert runner.phase is Phase.PATROL
+
+    # a pending target left when the patrol runs out is inspected before going home
+    late = patrolling(CONFIG, at_tau_s=40.0)
+    pending = TargetRecord(
+        make_target_id(1, 9), 5.0, 5.0, 0.0, TargetStatus.SUSPECTED, 1, pending=True
+    )
+    late.state = replace(late.state, targets=(pending,))
+    late.tick(dt_s=2.0, own=own(3.0, 0.0, ALT_M))
+    assert late.phase is Phase.INSPECT and late.outputs[-1].target_id == make_target_id(1, 9)
+    orbit(late, lambda i: ())
+    assert late.phase is Phase.RETURN  # dismissed, and the patrol is over
