@@ -452,7 +452,7 @@ class VehicleCore:
         Over the last second: more than 2 setpoints, spanning at least half of it, the newest
         at most 0.5 s old.
         """
-        recent = [t for t in self.setpoint_times if now_s - t <= OFFBOARD_STREAM_WINDOW_S]
+        recent = [t for t in self.setpoint_times if now_s - t < OFFBOARD_STREAM_WINDOW_S]
         if len(recent) <= OFFBOARD_MIN_RATE_HZ * OFFBOARD_STREAM_WINDOW_S:
             return False
         span_ok = recent[-1] - recent[0] >= 0.5 * OFFBOARD_STREAM_WINDOW_S

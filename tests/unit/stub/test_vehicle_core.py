@@ -1,0 +1,132 @@
+"""VehicleCore rules in simulated time (no sockets, no processes): mode encodings, the PX4
+offboard stream rule and loss timeout, ArduPilot GUID_TIMEOUT, duplicates, stream rates."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim_vehicle_stub.personality import px4_custom_mode
+from sim_vehicle_stub.vehicle import StubConfig, VehicleCore
+from swarmcore.geodesy import GeoPoint
+from swarmcore.mavlink import MAVLinkMessage, mavlink2, new_codec
+
+M = mavlink2
+_GCS = new_codec(255, 190)
+_PARSER = new_codec(0, 0)
+
+
+def wire(msg: MAVLinkMessage) -> MAVLinkMessage:
+    """The message as it arrives: packed by a GCS (255/190) and parsed again."""
+    (parsed,) = _PARSER.parse_buffer(msg.pack(_GCS))
+    return parsed
+
+
+def core(autopilot: str = "px4", **params: float) -> VehicleCore:
+    return VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), autopilot=autopilot,
+                                  ready_after_s=0.0, params=params), now_s=0.0)
+
+
+def command(c: VehicleCore, now_s: float, cmd: int, *p: float, confirmation: int = 0) -> int:
+    args = [*p, *[0.0] * (7 - len(p))]
+    replies = c.handle(wire(M.MAVLink_command_long_message(1, 1, cmd, confirmation, *args)),
+                       now_s)
+    (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
+    return int(ack.result)
+
+
+def velocity(c: VehicleCore, now_s: float, vn: float, ve: float, vd: float) -> None:
+    c.handle(wire(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0, vn, ve, vd, 0, 0, 0, 0, 0)), now_s)
+
+
+def run(c: VehicleCore, start_s: float, end_s: float, dt_s: float = 0.05,
+        each: object = None) -> float:
+    t = start_s
+    while t < end_s - 1e-9:
+        t += dt_s
+        if callable(each):
+            each(t)
+        c.step(t)
+    return t
+
+
+def test_heartbeat_custom_modes():
+    px4 = core("px4")
+    hb = px4.heartbeat(0.0)
+    assert hb.autopilot == M.MAV_AUTOPILOT_PX4
+    assert hb.custom_mode == px4_custom_mode(4, 3) == (4 << 16) | (3 << 24)
+    assert px4_custom_mode(6) == 393216
+    ap = core("ardupilot")
+    assert ap.heartbeat(0.0).custom_mode == 0  # STABILIZE
+    assert command(ap, 0.1, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert ap.heartbeat(0.1).custom_mode == 4  # GUIDED
+
+
+def test_px4_offboard_stream_rule_and_loss_timeout():
+    c = core("px4", COM_OF_LOSS_T=0.5)
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    # 2 Hz is not "above 2 Hz"
+    t = run(c, 0.0, 2.0, dt_s=0.5, each=lambda t: velocity(c, t, 0, 0, 0))
+    assert command(c, t, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    # after a pause, 10 Hz for only 0.3 s: enough setpoints, but not for long enough
+    t = run(c, t, t + 1.5)
+    t = run(c, t, t + 0.3, dt_s=0.1, each=lambda t: velocity(c, t, 0, 0, 0))
+    assert command(c, t, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    t = run(c, t, t + 0.8, dt_s=0.1, each=lambda t: velocity(c, t, 0, 0, -1.0))
+    assert command(c, t, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0
+    assert c.mode.name == "OFFBOARD"
+    t = run(c, t, t + 2.0, dt_s=0.1, each=lambda t: velocity(c, t, 0, 0, -1.0))
+    assert c.state.down_m < -1.0
+    last_setpoint_s = t
+    t = run(c, t, t + 0.45, dt_s=0.05)
+    assert c.mode.name == "OFFBOARD"
+    run(c, t, last_setpoint_s + 0.6, dt_s=0.05)
+    assert c.mode.name == "AUTO.LOITER"
+
+
+def test_ardupilot_guided_timeout_is_a_parameter():
+    c = core("ardupilot", GUID_TIMEOUT=1.5)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == 0
+    t = run(c, 0.0, 6.0)
+    assert c.state.down_m == pytest.approx(-5.0, abs=0.3)
+    velocity(c, t, 2.0, 0.0, 0.0)
+    t = run(c, t, t + 1.4)
+    assert c.state.vn_m_s == pytest.approx(2.0, abs=0.05)
+    t = run(c, t, t + 2.0)
+    assert abs(c.state.vn_m_s) < 0.05
+    assert c.mode.name == "GUIDED"
+
+
+def test_duplicate_only_within_the_window_and_with_same_params():
+    c = core("px4")
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 3) == 0
+    assert command(c, 0.5, M.MAV_CMD_DO_SET_MODE, 1, 3, confirmation=1) == 0
+    assert c.counters.commands_executed == 1 and c.counters.commands_duplicate == 1
+    assert command(c, 0.6, M.MAV_CMD_DO_SET_MODE, 1, 4, 3, confirmation=1) == 0
+    assert c.counters.commands_executed == 2  # other params: executed
+    assert command(c, 30.0, M.MAV_CMD_DO_SET_MODE, 1, 4, 3, confirmation=2) == 0
+    assert c.counters.commands_executed == 3  # outside the window: executed
+
+
+def test_stream_rates_in_simulated_time():
+    c = core("px4")
+    counts: dict[str, int] = {}
+    t = 0.0
+    while t < 10.0 - 1e-9:
+        t += 0.01
+        c.step(t)
+        for msg in c.telemetry_due(t):
+            counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+    assert counts["HEARTBEAT"] == pytest.approx(10, abs=1)
+    assert counts["ATTITUDE"] == pytest.approx(200, abs=2)
+    assert counts["GLOBAL_POSITION_INT"] == pytest.approx(100, abs=2)
+
+
+def test_message_for_another_system_is_dropped_and_counted():
+    c = core("px4")
+    msg = wire(M.MAVLink_command_long_message(9, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
+                                              0, 0, 0, 0))
+    assert c.handle(msg, 0.0) == []
+    assert c.counters.wrong_target == 1 and not c.armed
