@@ -49,12 +49,12 @@ def concave_with_holes(area_m2: float) -> Polygon:
     return affinity.scale(base, *(2 * [math.sqrt(area_m2 / base.area)]), origin=(0, 0))
 
 
-def run(area: Polygon, n: int, repeat: int) -> tuple[float, PlanResult]:
+def run(area: Polygon, n: int, repeat: int, overlap: float = 0.2) -> tuple[float, PlanResult]:
     best = math.inf
     result = None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        result = plan_local(area, [], n, ORIGIN, PlanOptions())
+        result = plan_local(area, [], n, ORIGIN, PlanOptions(side_overlap=overlap))
         best = min(best, time.perf_counter() - t0)
     assert result is not None
     return best, result
@@ -64,11 +64,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer cases")
     parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--overlap", type=float, default=0.2, help="side overlap (0.2)")
+    parser.add_argument("--no-end-to-end", action="store_true", help="skip the CLI timings")
     args = parser.parse_args()
 
     print("| area | shape | drones | time (s) | path ratio | covered | max/min region |")
     print("|---|---|---|---|---|---|---|")
-    t, r = run(box(0, 0, 600, 100), 3, max(3, args.repeat))
+    t, r = run(box(0, 0, 600, 100), 3, max(3, args.repeat), args.overlap)
     print(
         f"| 600 m x 100 m (paper) | rectangle | 3 | {t:.3f} | {r.totals.path_ratio:.3f} | "
         f"{100 * r.totals.covered_fraction:.2f} % | {_balance(r):.5f} |"
@@ -81,15 +83,18 @@ def main() -> None:
             for n in drones:
                 area = make(km2 * 1e6)
                 try:
-                    t, r = run(area, n, args.repeat)
+                    t, r = run(area, n, args.repeat, args.overlap)
                 except PlanError as exc:
-                    print(f"| {km2:g} km² | {name} | {n} | refused: {exc.reason} | | | |")
+                    why = exc.reason.split(":")[0]
+                    print(f"| {km2:g} km² | {name} | {n} | refused: {why} | | | |")
                     continue
                 print(
                     f"| {km2:g} km² | {name} | {n} | {t:.2f} | {r.totals.path_ratio:.3f} | "
                     f"{100 * r.totals.covered_fraction:.2f} % | {_balance(r):.5f} |",
                     flush=True,
                 )
+    if args.no_end_to_end:
+        return
     print()
     print("| end to end (`groundstation plan`, all outputs written) | drones | time (s) |")
     print("|---|---|---|")

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import shapely
 from scipy.optimize import brentq
-from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from swarmcore.errors import PlanError
@@ -174,7 +174,3 @@ def partition(area: Polygon, n: int, progress: Progress | None = None) -> list[P
         stack.append((split.first, split.k))
     logger.debug("partitioned %.0f m^2 into %d regions", area.area, n)
     return done
-
-
-def is_multipolygon(geom: BaseGeometry) -> bool:
-    return isinstance(geom, MultiPolygon)

@@ -28,7 +28,7 @@ from .helpers import in_interior_length, max_step_speed, path_line, sampled_foot
 
 ORIGIN = GeoPoint(42.63, 13.29)
 SETTINGS = settings(
-    max_examples=12,
+    max_examples=20,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
     derandomize=True,
