@@ -236,6 +236,7 @@ class DroneComms:
         if alive:
             if drone_id not in self._alive:
                 self._alive.add(drone_id)
+                self._last_seq.pop(drone_id, None)  # a (re)started peer counts from zero
                 self._events.append(PeerEvent(drone_id, PeerEventKind.JOINED, now_s, None))
             return
         self._alive.discard(drone_id)
