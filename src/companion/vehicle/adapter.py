@@ -112,7 +112,7 @@ class StateTimeout(SwarmError):
 class VehicleConfig:
     """How to reach one vehicle and how to fly it. Times in seconds; rates in Hz."""
 
-    link: str
+    link: str | LinkSpec  # pymavlink-style connection string, or one already parsed
     origin: GeoPoint
     vehicle_system_id: int = 1
     vehicle_component_id: int = 1
@@ -136,7 +136,7 @@ class VehicleConfig:
 
     @property
     def link_spec(self) -> LinkSpec:
-        return parse_link(self.link)
+        return self.link if isinstance(self.link, LinkSpec) else parse_link(self.link)
 
 
 Handler = Callable[[MAVLinkMessage, Received], None]
