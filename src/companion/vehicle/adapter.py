@@ -53,6 +53,7 @@ from swarmcore.geodesy import GeoPoint, LocalTangentPlane
 from swarmcore.linkspec import LinkSpec, parse_link
 from swarmcore.mavlink import (
     LinkClosed,
+    LinkStats,
     MAVLinkMessage,
     MavlinkTransport,
     Received,
@@ -400,6 +401,11 @@ class VehicleAdapter:
     @property
     def autopilot(self) -> Autopilot | None:
         return self.telemetry.autopilot
+
+    @property
+    def link_stats(self) -> LinkStats | None:
+        """The current transport's counters (frames, bytes, bad frames by kind)."""
+        return self._transport.stats if self._transport is not None else None
 
     @property
     def link_state(self) -> LinkState:

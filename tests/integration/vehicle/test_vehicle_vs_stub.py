@@ -11,7 +11,9 @@ import asyncio
 import contextlib
 import math
 import os
+import random
 import signal
+import socket
 from collections.abc import AsyncIterator
 from dataclasses import replace
 from pathlib import Path
@@ -29,6 +31,7 @@ from companion.vehicle import (
 )
 from swarmcore.errors import CommandRejected, CommandTimeout
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
+from swarmcore.mavlink import mavlink2
 from tests.integration.vehicle.stubproc import stub_process
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -267,5 +270,51 @@ async def test_controller_stall_stops_the_stream_and_the_autopilot_failsafe_acts
         # Not before the autopilot's own timeout (1 s / 3 s of vehicle time).
         assert vehicle.clock.now_s() - stalled_s > (0.9 if autopilot == "px4" else 2.7)
         assert vehicle.streamer.stats.sent == sent  # nothing was sent after the stop
+        await vehicle.land()
+        await vehicle.wait_landed(120.0)
+
+
+async def test_garbage_on_the_link_mid_flight_changes_nothing(
+    unused_udp_port: int, tmp_path: Path
+) -> None:
+    home, _ = home_at(0.0, 0.0)
+    async with (
+        stub_process(port=unused_udp_port, autopilot="px4", home=home, speedup=SPEEDUP,
+                     log_path=tmp_path / "stub.log"),
+        running(config_for(unused_udp_port, tmp_path)) as vehicle,
+    ):
+        await vehicle.wait_ready(60.0)
+        await vehicle.arm()
+        await vehicle.takeoff(8.0)
+        await vehicle.wait_altitude(8.0, 60.0)
+        await vehicle.start_offboard()
+        start = vehicle.state()
+        rng = random.Random(5)
+        good = mavlink2.MAVLink_global_position_int_message(
+            0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mavlink2.MAVLink(None, 1, 1))
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            t0 = vehicle.clock.now_s()
+            while vehicle.clock.now_s() - t0 < 4.0:  # 2 m/s east while the link is sprayed
+                vehicle.submit(VelocityCommand(2.0, 0.0, 0.0, 0.0))
+                for _ in range(5):
+                    if rng.random() < 0.5:
+                        junk = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80)))
+                    else:  # a real frame with one byte flipped: bad CRC
+                        flip = bytearray(good)
+                        flip[rng.randrange(1, len(flip))] ^= 1 << rng.randrange(8)
+                        junk = bytes(flip)
+                    sock.sendto(junk, ("127.0.0.1", unused_udp_port))
+                await vehicle.clock.sleep(0.05)
+        finally:
+            sock.close()
+        end = vehicle.state()
+        assert vehicle.handler_errors == 0 and vehicle.telemetry.dropped == 0
+        stats = vehicle.link_stats
+        assert stats is not None and stats.bad_frames >= 100  # dropped by the transport
+        assert vehicle.state().mode is FlightMode.OFFBOARD
+        assert 5.5 < end.x_m - start.x_m < 8.5  # the commanded motion, nothing else
+        assert abs(end.y_m - start.y_m) < 0.5
+        assert vehicle.link_state is LinkState.CONNECTED
         await vehicle.land()
         await vehicle.wait_landed(120.0)
