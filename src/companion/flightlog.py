@@ -9,6 +9,9 @@ Record kinds (field `kind`):
 - `start`: sysid, mission_id, origin, plan digest, the configuration.
 - `end`: t_s, reason, counters.
 
+Every record also carries `wall_s` (Unix time): logs of several drones and vehicles, each on its
+own clock, are aligned on it.
+
 Each line is flushed to the OS as it is written, so a killed companion loses nothing written.
 """
 
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -43,7 +47,7 @@ class FlightLog:
     def write(self, kind: str, **fields: Any) -> None:
         if self._file is None:
             return
-        record = {"kind": kind, **fields}
+        record = {"kind": kind, "wall_s": time.time(), **fields}
         self._file.write(json.dumps(_clean(record), separators=(",", ":")) + "\n")
         self._file.flush()
         self.records += 1

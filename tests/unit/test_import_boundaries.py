@@ -50,6 +50,7 @@ def test_no_forbidden_modules_loaded_at_run_time(package: str) -> None:
     modules = [
         info.name
         for info in pkgutil.walk_packages([str(SRC / package)], prefix=f"{package}.")
+        if not info.name.endswith(".__main__")  # runs the program when imported
     ]
     script = (
         "import importlib, sys\n"

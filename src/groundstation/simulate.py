@@ -1,0 +1,380 @@
+"""`groundstation simulate`: the SAR mission of the paper, end to end, on loopback.
+
+    groundstation simulate --scenario paper --out run/
+
+1. writes the area (the paper's: one 200 m x 100 m sub-region per drone) and the detector
+   scenario (targets) into `run/`, and plans it with `groundstation plan` (`run/plan/`);
+2. starts one `sim_vehicle_stub` per drone (each at its own home, its start point) and one
+   `companion` per drone, all as separate processes: MAVLink on 127.0.0.1, zenoh peers on
+   tcp/127.0.0.1 with multicast scouting off, every companion connected to every other;
+3. watches the swarm over zenoh (this process is a peer too), injects the faults asked for,
+   and waits until every companion has ended (landed, killed, or the time limit);
+4. stops every process it started (also on Ctrl-C or a failure), then writes the figures and
+   `run/summary.json` (`groundstation.report`).
+
+Times given in a scenario (fault times) are mission seconds, i.e. simulated seconds since launch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import math
+import random
+import shutil
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from groundstation.processes import ProcessGroup, free_ports
+from swarmcore.bus import Bus, BusConfig, QueueMode
+from swarmcore.errors import ConfigError
+from swarmcore.geodesy import GeoPoint, LocalTangentPlane
+from swarmcore.plan import load_plan
+from swarmcore.wire import Channel, Keys, WireDecoder
+
+logger = logging.getLogger(__name__)
+
+PAPER_ORIGIN = GeoPoint(42.6285498, 13.2863428, 0.0)
+PAPER_TARGET_M = (26.4166, 72.2725)
+REGION_W_M, REGION_H_M = 200.0, 100.0
+
+
+@dataclass(frozen=True)
+class Fault:
+    """`kind:drone@t_s` (kill-companion, kill-stub) or `garbage@t_s` (malformed zenoh burst)."""
+
+    kind: str
+    at_s: float
+    drone: int | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> Fault:
+        head, sep, at = text.partition("@")
+        kind, _, drone = head.partition(":")
+        try:
+            at_s = float(at) if sep else math.nan
+            drone_id = int(drone) if drone else None
+        except ValueError:
+            raise ConfigError(f"bad fault {text!r}: expected KIND[:DRONE]@SECONDS") from None
+        if kind not in ("kill-companion", "kill-stub", "garbage") or not math.isfinite(at_s):
+            raise ConfigError(
+                f"bad fault {text!r}: kinds kill-companion:N@T, kill-stub:N@T, garbage@T"
+            )
+        if kind != "garbage" and drone_id is None:
+            raise ConfigError(f"bad fault {text!r}: which drone? (e.g. {kind}:2@60)")
+        return cls(kind, at_s, drone_id)
+
+    def label(self) -> str:
+        who = f":{self.drone}" if self.drone is not None else ""
+        return f"{self.kind}{who}@{self.at_s:g}"
+
+
+@dataclass
+class SimulationSpec:
+    name: str = "paper"
+    drones: int = 3
+    area: Path | None = None  # None: the paper's layout, 200 m x 100 m per drone
+    targets: list[tuple[float, float]] = field(default_factory=lambda: [PAPER_TARGET_M])
+    false_positive_rate: float = 0.0
+    recruit_distance_m: float = 1000.0
+    autopilot: str = "px4"  # px4, ardupilot or mixed (odd drones PX4, even ArduPilot)
+    speedup: float = 10.0
+    faults: list[Fault] = field(default_factory=list)
+    timeout_s: float = 900.0  # wall seconds
+    seed: int = 1
+    identify_hold_s: float | None = None
+
+
+def paper_area_geojson(drones: int, origin: GeoPoint = PAPER_ORIGIN) -> dict[str, Any]:
+    """The paper's area: one 200 m x 100 m sub-region per drone, in rows of at most three."""
+    cols = min(drones, 3)
+    rows = math.ceil(drones / 3)
+    width_m, height_m = cols * REGION_W_M, rows * REGION_H_M
+    plane = LocalTangentPlane(origin)
+    ring = []
+    for x_m, y_m in ((0, 0), (width_m, 0), (width_m, height_m), (0, height_m), (0, 0)):
+        p = plane.to_geodetic(x_m, y_m, 0.0)
+        ring.append([round(p.lon_deg, 8), round(p.lat_deg, 8)])
+    starts = []
+    for i in range(drones):
+        x_m = (i + 0.5) * width_m / drones
+        p = plane.to_geodetic(x_m, -15.0, 0.0)
+        starts.append({
+            "type": "Feature", "properties": {"drone": i + 1},
+            "geometry": {"type": "Point",
+                         "coordinates": [round(p.lon_deg, 8), round(p.lat_deg, 8)]},
+        })
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {"name": f"paper area, {drones} sub-regions"},
+             "geometry": {"type": "Polygon", "coordinates": [ring]}},
+            *starts,
+        ],
+    }
+
+
+def _python_m(module: str, *args: str) -> list[str]:
+    return [sys.executable, "-m", module, *args]
+
+
+class Simulation:
+    def __init__(self, spec: SimulationSpec, out: Path) -> None:
+        self.spec = spec
+        self.out = out
+        self.logs = out / "logs"
+        self.faults_done: list[dict[str, Any]] = []
+        self.t0_wall_s = 0.0
+        self.companion_exit: dict[int, int | None] = {}
+
+    # ------------------------------------------------------------------ set-up
+    def prepare(self) -> Path:
+        spec, out = self.spec, self.out
+        self.logs.mkdir(parents=True)
+        area = spec.area
+        origin_args: list[str] = []
+        if area is None:
+            area = out / "area.geojson"
+            area.write_text(json.dumps(paper_area_geojson(spec.drones), indent=1))
+            origin_args = ["--origin", f"{PAPER_ORIGIN.lat_deg},{PAPER_ORIGIN.lon_deg}"]
+        scenario = {
+            "seed": spec.seed,
+            "targets": [{"name": f"target-{i + 1}", "x_m": x, "y_m": y}
+                        for i, (x, y) in enumerate(spec.targets)],
+            "false_positive_rate": spec.false_positive_rate,
+        }
+        (out / "scenario.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+        plan_dir = out / "plan"
+        argv = _python_m(
+            "groundstation.cli", "plan", "--area", str(area), "--drones", str(spec.drones),
+            "--out", str(plan_dir), "--mission-id", spec.name,
+            "--recruit-distance", str(spec.recruit_distance_m), "--quiet", *origin_args,
+        )
+        import subprocess
+
+        result = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=False)
+        if result.returncode != 0:
+            raise ConfigError(f"planning failed: {result.stderr.strip().splitlines()[-1:]}")
+        return plan_dir
+
+    def _autopilot(self, sysid: int) -> str:
+        if self.spec.autopilot == "mixed":
+            return "px4" if sysid % 2 else "ardupilot"
+        return self.spec.autopilot
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> dict[str, Any]:
+        plan_dir = self.prepare()
+        plan = load_plan(plan_dir / "plan.yaml")
+        plane = LocalTangentPlane(plan.origin.to_geopoint())
+        sysids = sorted(plan.drones)
+        mav_ports = free_ports(len(sysids), socket.SOCK_DGRAM)
+        tcp_ports = free_ports(len(sysids) + len(sysids) + 1, socket.SOCK_STREAM)
+        zenoh_ports = dict(zip(sysids, tcp_ports[: len(sysids)], strict=True))
+        ardu_ports = dict(zip(sysids, tcp_ports[len(sysids) : 2 * len(sysids)], strict=True))
+        gs_port = tcp_ports[-1]
+        spec = self.spec
+        with ProcessGroup(self.logs) as group:
+            self.t0_wall_s = time.time()
+            for sysid, mav_port in zip(sysids, mav_ports, strict=True):
+                start = plan.drone(sysid).start_m
+                home = plane.to_geodetic(start[0], start[1], 0.0)
+                autopilot = self._autopilot(sysid)
+                link = (f"udpout:127.0.0.1:{mav_port}" if autopilot == "px4"
+                        else f"tcpin:127.0.0.1:{ardu_ports[sysid]}")
+                group.start(f"stub{sysid}", _python_m(
+                    "sim_vehicle_stub", "--sysid", str(sysid), "--autopilot", autopilot,
+                    "--link", link, "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m}",
+                    "--speedup", str(spec.speedup),
+                    "--truth-log", str(self.logs / f"truth{sysid}.jsonl"),
+                ))
+            for sysid, mav_port in zip(sysids, mav_ports, strict=True):
+                autopilot = self._autopilot(sysid)
+                link = (f"udpin:127.0.0.1:{mav_port}" if autopilot == "px4"
+                        else f"tcp:127.0.0.1:{ardu_ports[sysid]}")
+                connect = [f"tcp/127.0.0.1:{p}" for s, p in zenoh_ports.items() if s < sysid]
+                argv = _python_m(
+                    "companion.cli", "--sysid", str(sysid), "--link", link,
+                    "--plan", str(plan_dir), "--log-dir", str(self.logs),
+                    "--scenario", str(self.out / "scenario.yaml"),
+                    "--listen", f"tcp/127.0.0.1:{zenoh_ports[sysid]}",
+                    *[arg for c in connect for arg in ("--connect", c)],
+                )
+                if spec.identify_hold_s is not None:
+                    argv += ["--set", f"identify_hold_s={spec.identify_hold_s}"]
+                group.start(f"companion{sysid}", argv)
+            bus_config = BusConfig(
+                listen=[f"tcp/127.0.0.1:{gs_port}"],
+                connect=[f"tcp/127.0.0.1:{p}" for p in zenoh_ports.values()],
+            )
+            try:
+                asyncio.run(self._watch(group, sysids, Keys(plan.mission_id), bus_config))
+            except KeyboardInterrupt:
+                print("simulate: interrupted; stopping every process", file=sys.stderr)
+                raise
+        return {
+            "faults": self.faults_done,
+            "companion_exit": self.companion_exit,
+            "speedup": spec.speedup,
+            "t0_wall_s": self.t0_wall_s,
+        }
+
+    def mission_time_s(self) -> float:
+        return (time.time() - self.t0_wall_s) * self.spec.speedup
+
+    async def _watch(self, group: ProcessGroup, sysids: list[int], keys: Keys,
+                     bus_config: BusConfig) -> None:
+        spec = self.spec
+        pending = sorted(spec.faults, key=lambda f: f.at_s)
+        decoder = WireDecoder(keys)
+        phases: dict[int, str] = {}
+        last_print = 0.0
+        deadline = time.monotonic() + spec.timeout_s
+        async with Bus.open(bus_config) as bus, bus.subscribe(
+            keys.all_drones(Channel.STATE), QueueMode.LATEST
+        ) as states:
+            while True:
+                while (sample := states.get_nowait()) is not None:
+                    message = decoder.decode(sample.key, sample.payload)
+                    if message is not None and hasattr(message, "phase"):
+                        phases[message.sender] = str(message.phase)
+                now_s = self.mission_time_s()
+                while pending and pending[0].at_s <= now_s:
+                    self._inject(pending.pop(0), group, bus, keys, now_s)
+                companions = {s: group.children[f"companion{s}"] for s in sysids}
+                for sysid, child in companions.items():
+                    self.companion_exit[sysid] = child.returncode
+                if all(not c.running for c in companions.values()):
+                    print(f"simulate: t={now_s:6.0f} s  every companion has ended", flush=True)
+                    return
+                if time.monotonic() > deadline:
+                    print(f"simulate: time limit of {spec.timeout_s:.0f} s reached",
+                          file=sys.stderr)
+                    return
+                if time.monotonic() - last_print > 5.0:
+                    last_print = time.monotonic()
+                    status = "  ".join(
+                        f"{s}:{phases.get(s, '-') if c.running else 'ended'}"
+                        for s, c in companions.items()
+                    )
+                    print(f"simulate: t={now_s:6.0f} s  {status}", flush=True)
+                await asyncio.sleep(0.1)
+
+    def _inject(self, fault: Fault, group: ProcessGroup, bus: Bus, keys: Keys,
+                now_s: float) -> None:
+        print(f"simulate: t={now_s:6.0f} s  injecting {fault.label()}", flush=True)
+        record: dict[str, Any] = {"fault": fault.label(), "kind": fault.kind,
+                                  "drone": fault.drone, "at_s": round(now_s, 2)}
+        if fault.kind == "kill-companion":
+            group.kill(f"companion{fault.drone}")
+        elif fault.kind == "kill-stub":
+            group.kill(f"stub{fault.drone}")
+        else:
+            record["messages"] = send_garbage(bus, keys, random.Random(self.spec.seed))
+        self.faults_done.append(record)
+
+
+def send_garbage(bus: Bus, keys: Keys, rng: random.Random, count: int = 200) -> int:
+    """A burst of malformed messages on the drones' keys: random bytes, wrong schema, NaN,
+    a spoofed sender. Every one must be dropped and counted by the companions."""
+    sent = 0
+    for i in range(count):
+        victim = 1 + i % 3
+        key = keys.drone(victim, Channel.STATE if i % 2 else Channel.ALERT)
+        kind = i % 4
+        if kind == 0:
+            payload = rng.randbytes(rng.randint(1, 300))
+        elif kind == 1:
+            payload = json.dumps({"type": "state", "v": 1, "hello": "world"}).encode()
+        elif kind == 2:
+            payload = (
+                b'{"v":1,"type":"state","sender":%d,"seq":%d,"t_s":1.0,"x_m":NaN,"y_m":0,'
+                b'"z_m":20,"yaw_rad":0,"vx_m_s":0,"vy_m_s":0,"vz_m_s":0,"phase":"patrol",'
+                b'"battery_frac":1.0}' % (victim, 10_000 + i)
+            )
+        else:  # spoofed: a state claiming another sender than its key
+            payload = json.dumps({
+                "v": 1, "type": "state", "sender": victim + 1, "seq": 10_000 + i, "t_s": 1.0,
+                "x_m": 0.0, "y_m": 0.0, "z_m": 20.0, "yaw_rad": 0.0, "vx_m_s": 0.0,
+                "vy_m_s": 0.0, "vz_m_s": 0.0, "phase": "patrol", "battery_frac": 1.0,
+            }).encode()
+        bus.put(key, payload)
+        sent += 1
+    return sent
+
+
+# ---------------------------------------------------------------------- command line
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="run the simulated SAR mission end to end on loopback",
+        description="Plan, start stub vehicles and companions as processes, fly the mission, "
+        "write logs, figures and summary.json.",
+    )
+    p.add_argument("--scenario", default="paper", help="scenario name (default: paper)")
+    p.add_argument("--out", type=Path, required=True, help="run directory to create")
+    p.add_argument("--force", action="store_true", help="replace a non-empty --out")
+    p.add_argument("--drones", type=int, default=3)
+    p.add_argument("--area", type=Path, help="GeoJSON area (default: the paper's layout)")
+    p.add_argument("--targets", help="'X,Y;X,Y' mission-frame metres (default: the paper's)")
+    p.add_argument("--false-positive-rate", type=float, default=0.0,
+                   help="simulated detector false positives per frame")
+    p.add_argument("--recruit-distance", type=float, default=1000.0, help="metres")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot", "mixed"), default="px4")
+    p.add_argument("--speedup", type=float, default=10.0, help="simulated / wall time")
+    p.add_argument("--fault", action="append", default=[], type=Fault.parse,
+                   help="kill-companion:N@T, kill-stub:N@T or garbage@T (mission seconds)")
+    p.add_argument("--timeout", type=float, default=900.0, help="wall seconds at most")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--identify-hold", type=float, help="seconds the ring must hold the view")
+    p.set_defaults(func=run)
+
+
+def _targets(text: str | None) -> list[tuple[float, float]]:
+    if not text:
+        return [PAPER_TARGET_M]
+    targets = []
+    for part in text.split(";"):
+        try:
+            x_text, y_text = part.split(",")
+            targets.append((float(x_text), float(y_text)))
+        except ValueError:
+            raise ConfigError(f"bad --targets {text!r}: expected 'X,Y;X,Y'") from None
+    return targets
+
+
+def run(args: argparse.Namespace) -> int:
+    from groundstation.report import write_report
+
+    if args.scenario != "paper":
+        raise ConfigError(f"unknown scenario {args.scenario!r} (known: paper)")
+    if not 1 <= args.drones <= 50:
+        raise ConfigError(f"--drones {args.drones}: 1 to 50")
+    if not 0.1 <= args.speedup <= 100:
+        raise ConfigError(f"--speedup {args.speedup}: 0.1 to 100")
+    out: Path = args.out
+    if out.exists() and any(out.iterdir()):
+        if not args.force:
+            raise ConfigError(f"{out} is not empty (use --force to replace it)")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = SimulationSpec(
+        drones=args.drones, area=args.area, targets=_targets(args.targets),
+        false_positive_rate=args.false_positive_rate, recruit_distance_m=args.recruit_distance,
+        autopilot=args.autopilot, speedup=args.speedup, faults=args.fault,
+        timeout_s=args.timeout, seed=args.seed, identify_hold_s=args.identify_hold,
+    )
+    print(f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "
+          f"output in {out}", flush=True)
+    sim = Simulation(spec, out)
+    run_info = sim.run()
+    summary = write_report(out, run_info)
+    print(f"simulate: figures in {out / 'figures'}, summary in {out / 'summary.json'}")
+    return 0 if summary.get("success") else 1
