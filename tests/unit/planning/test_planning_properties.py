@@ -122,6 +122,7 @@ def _check(result: PlanResult, flyable: Polygon, blocked: list[Polygon]) -> None
         assert traj.sample(traj.start_time_s)[0][:2] == pytest.approx(d.start, abs=1e-3)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(area=star_polygons(), n=st.integers(2, 6), starts=st.booleans())
 def test_random_areas_without_holes(area: Polygon, n: int, starts: bool) -> None:
@@ -129,6 +130,7 @@ def test_random_areas_without_holes(area: Polygon, n: int, starts: bool) -> None
     _check(result, area, [])
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(data=st.data(), n=st.integers(2, 5), starts=st.booleans())
 def test_random_areas_with_holes_and_no_fly_zones(
