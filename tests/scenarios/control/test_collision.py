@@ -117,3 +117,14 @@ def test_exact_kinematics_hold_a_tighter_separation() -> None:
     )
     assert h.min_pairwise_distance_m() >= PARAMS.sigma_ca_m - PARAMS.ca_ramp_m
     assert max(arrival_errors_m(h, goals)) < 1.0
+
+
+def test_coincident_and_collinear_starts_separate_without_nan() -> None:
+    """Two drones on the same spot and a third on their line, all told to hold that spot."""
+    bodies = [Body(1, 0.0, 0.0, 20.0), Body(2, 0.0, 0.0, 20.0), Body(3, 4.0, 0.0, 20.0)]
+    h = simulate(bodies, lambda t, b: Objective.hold(0.0, 0.0, 20.0), 40.0, DT_S, TAU_S, DELAY)
+    assert np.isfinite(np.array(h.commands)).all() and np.isfinite(h.pose_array()).all()
+    assert all(not o.diagnostics.faults for tick in h.outputs for o in tick)
+    last = h.pose_array()[-1]
+    distances = [math.dist(last[i, :3], last[j, :3]) for i, j in ((0, 1), (0, 2), (1, 2))]
+    assert min(distances) >= PARAMS.sigma_ca_m - PARAMS.ca_ramp_m
