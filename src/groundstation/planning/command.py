@@ -41,6 +41,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument("--origin", help="mission origin 'LAT,LON[,ALT]' (default: area centre)")
     p.add_argument("--mission-id", help="mission id (default: random)")
     p.add_argument("--altitude", type=float, default=d.altitude_m, help="patrol altitude, m")
+    p.add_argument(
+        "--altitude-band",
+        type=float,
+        default=d.altitude_band_half_m,
+        help="half-width of each drone's allowed altitude band around --altitude, m",
+    )
     p.add_argument("--fov", type=float, default=d.camera_fov_deg, help="camera FOV, deg")
     p.add_argument(
         "--gimbal-pitch", type=float, default=d.gimbal_pitch_deg, help="deg; -90 = nadir"
@@ -145,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
         n = len(starts)
     opts = PlanOptions(
         altitude_m=args.altitude,
+        altitude_band_half_m=args.altitude_band,
         camera_fov_deg=args.fov,
         gimbal_pitch_deg=args.gimbal_pitch,
         side_overlap=args.overlap,

@@ -95,6 +95,8 @@ def _check_options(opts: PlanOptions, fp: Footprint) -> None:
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
             raise PlanError(f"{name} must be a positive number, got {value}")
+    if not (math.isfinite(opts.altitude_band_half_m) and opts.altitude_band_half_m >= 0.0):
+        raise PlanError(f"altitude band must be >= 0 m, got {opts.altitude_band_half_m}")
     if not 0.0 <= opts.side_overlap < 1.0:
         raise PlanError(f"side overlap must be in [0, 1), got {opts.side_overlap}")
     if opts.confirmation_frames < 1:

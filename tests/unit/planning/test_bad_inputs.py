@@ -185,6 +185,7 @@ def test_area_too_small_for_one_footprint(
     ("extra", "message"),
     [
         (("--overlap", "1.5"), "side overlap must be in [0, 1)"),
+        (("--altitude-band", "-1"), "altitude band must be >= 0 m"),
         (("--speed", "90"), "too fast to see a target in 5 successive frames"),
         (("--altitude", "-5"), "altitude -5.0 m must be above the ground"),
         (("--fov", "80", "--gimbal-pitch", "-30"), "sees the horizon"),
