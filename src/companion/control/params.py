@@ -61,6 +61,9 @@ class ControllerParams:
     """Fence tasks are active within this distance of a boundary (full authority at half of it)."""
     fence_margin_z_m: float = 2.0
     """The same for the altitude band."""
+    fence_above_collision: bool = True
+    """Stack order: the fence above collision avoidance (default), or below it (the paper's
+    literal "collision avoidance at the top"); see docs/controller.md."""
     k_fence_1_s: float = 1.0
     """Push back towards the margin: desired distance rate k (margin - d)."""
 

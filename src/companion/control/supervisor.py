@@ -11,7 +11,9 @@ Stack, highest priority first:
    RING   ring shape (radius, altitude), ring spacing (cyclic pursuit), camera yaw on the target
    GOTO   position (goal, speed capped at the cruise speed), yaw (reference, else face the goal)
 
-The fence sits above collision avoidance: it is a hard airspace limit, it leaves a null space
+The fence sits above collision avoidance (`ControllerParams.fence_above_collision`, default True;
+False puts it just below, the paper's literal "collision avoidance at the top"): it is a hard
+airspace limit, it leaves a null space
 of at least two dimensions in which collision avoidance still acts, and a push out of the
 keep-in polygon or into a no-fly zone (a building) is not an acceptable way to avoid a teammate.
 
@@ -103,18 +105,21 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
                 members.append((n.drone_id, math.atan2(ty, tx)))
     close.sort(key=lambda item: (item[0], item[1].neighbour_id))
 
-    tasks: list[Task] = []
+    fence_tasks: list[Task] = []
     if snap.fence is not None:
-        tasks.extend(
+        fence_tasks.extend(
             active_boundary_tasks(
                 snap.fence, p, params.fence_margin_m, params.fence_margin_z_m, params.k_fence_1_s
             )
         )
+    tasks: list[Task] = list(fence_tasks) if params.fence_above_collision else []
     tasks.extend(task for _, task in close)
     if close:
         sideways = YieldTask.from_collisions([t for _, t in close], p, params.yield_speed_m_s)
         if sideways is not None:
             tasks.append(sideways)
+    if not params.fence_above_collision:
+        tasks.extend(fence_tasks)
     pitch: float | None = None
     mode = objective.mode
     ref = objective.reference

@@ -290,6 +290,32 @@ def test_fence_is_above_collision_avoidance_in_the_stack() -> None:
     assert out.command.vx_m_s <= 1e-9  # pushed by the neighbour towards the fence, but not across
 
 
+def test_fence_below_collision_avoidance_on_request() -> None:
+    own = OwnState(98.0, 0.0, 20.0, 0.0)
+    params = ControllerParams(fence_above_collision=False)
+    out = Controller(params).step(
+        snap(own, neighbours=(Neighbour(2, 93.0, 0.0, 20.0),), fence=FENCE)
+    )
+    names = [t.name for t in out.diagnostics.tasks]
+    assert names[:2] == ["collision:2", "yield"] and names[2].startswith("keep_in")
+
+
+def test_the_command_is_continuous_where_the_fence_activates() -> None:
+    margin = ControllerParams().fence_margin_m
+
+    def command(x_m: float) -> tuple[float, ...]:
+        """A drone on its reference, which runs east (out of the square) at 3 m/s."""
+        own = OwnState(x_m, 0.0, 20.0, 0.0)
+        objective = Objective.track(Reference(x_m, 0.0, 20.0, 3.0, 1.0, 0.0))
+        return Controller().step(snap(own, objective, fence=FENCE)).command.as_tuple()
+
+    edge = 100.0 - margin
+    before, after = command(edge - 1e-7), command(edge + 1e-7)
+    assert max(abs(a - b) for a, b in zip(before, after, strict=True)) < 1e-5
+    # deeper in the margin the outward motion is taken away, then reversed
+    assert command(100.0 - 0.5 * margin)[0] <= 1e-9 < command(edge - 1.0)[0]
+
+
 def test_modes_put_the_camera_on_the_target() -> None:
     own = OwnState(TARGET.x_m + 15.0, TARGET.y_m, 20.0, 0.5)
     ref = orbit_reference(TARGET.x_m, TARGET.y_m, 20.0, 15.0, math.radians(5.0), 0.0)
