@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import time
@@ -64,7 +65,7 @@ from companion.vehicle import LinkState, VehicleAdapter, VehicleConfig
 from companion.vehicle import VelocityCommand as SetpointCommand
 from companion.vehicle.autopilot import Autopilot, FlightMode
 from swarmcore.bus import Bus
-from swarmcore.errors import SwarmError
+from swarmcore.errors import ConfigError, SwarmError
 from swarmcore.plan import Plan, drone_digest
 from swarmcore.wire import DroneState, Keys, Phase
 
@@ -104,6 +105,21 @@ def geofence_for(plan: Plan, sysid: int, keep_in: PolygonArea) -> Geofence:
     return Geofence(keep_in=keep_in, no_fly=no_fly, z_min_m=low_m, z_max_m=high_m)
 
 
+def mission_config(config: AgentConfig, plan: Plan, keep_in: PolygonArea) -> MissionConfig:
+    """The plan's mission parameters, then the configuration's `mission:` overrides."""
+    known = {f.name for f in dataclasses.fields(MissionConfig)} - {"drone_id", "camera", "keep_in"}
+    unknown = sorted(set(config.mission) - known)
+    if unknown:
+        raise ConfigError(f"unknown mission parameter(s) {unknown}; known: {sorted(known)}")
+    try:
+        return MissionConfig.from_plan(
+            plan.parameters, config.sysid, keep_in=keep_in,
+            wait_for_start=config.wait_for_start, **config.mission,
+        )
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"bad mission parameter: {exc}") from None
+
+
 @dataclass
 class AgentCounters:
     ticks: int = 0
@@ -127,9 +143,7 @@ class Agent:
         params = plan.parameters
         keep_in = keep_in_area(plan)
         self.fence = geofence_for(plan, self.sysid, keep_in)
-        self.mission_config = MissionConfig.from_plan(
-            params, self.sysid, keep_in=keep_in, wait_for_start=config.wait_for_start
-        )
+        self.mission_config = mission_config(config, plan, keep_in)
         self.controller = Controller(ControllerParams(sigma_ca_m=params.sigma_ca_m))
         self.limits = VehicleLimits()
         self.detector: Detector = NoDetector()

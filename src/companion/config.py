@@ -8,6 +8,8 @@
     scenario: null                     # simulated detector scenario (simulation only)
     wait_for_start: false              # true: wait for a MissionStart from the ground station
     control_rate_hz: 20
+    mission:                           # overrides of companion.mission.types.MissionConfig
+      identify_hold_s: 10
     bus:                               # zenoh (swarmcore.bus.BusConfig); default: loopback only
       mode: peer
       listen: [tcp/0.0.0.0:7447]
@@ -59,6 +61,11 @@ class AgentConfig(BaseModel):
     detector_seed: int | None = Field(default=None, description="simulated detector seed")
     exit_when_landed: bool = Field(default=True, description="stop the agent after landing")
     bus: BusConfig = Field(default_factory=BusConfig)
+    mission: dict[str, float | int | bool] = Field(
+        default_factory=dict,
+        description="overrides of the mission logic's parameters (companion.mission.types."
+        "MissionConfig fields, e.g. identify_hold_s: 10)",
+    )
 
     @field_validator("link")
     @classmethod

@@ -91,6 +91,8 @@ class SimulationSpec:
     timeout_s: float = 900.0  # wall seconds
     seed: int = 1
     identify_hold_s: float | None = None
+    topology: str = "mesh"  # mesh: every companion connects to every other; router: via this
+    extra_companion_args: list[str] = field(default_factory=list)
 
 
 def paper_area_geojson(drones: int, origin: GeoPoint = PAPER_ORIGIN) -> dict[str, Any]:
@@ -107,16 +109,24 @@ def paper_area_geojson(drones: int, origin: GeoPoint = PAPER_ORIGIN) -> dict[str
     for i in range(drones):
         x_m = (i + 0.5) * width_m / drones
         p = plane.to_geodetic(x_m, -15.0, 0.0)
-        starts.append({
-            "type": "Feature", "properties": {"drone": i + 1},
-            "geometry": {"type": "Point",
-                         "coordinates": [round(p.lon_deg, 8), round(p.lat_deg, 8)]},
-        })
+        starts.append(
+            {
+                "type": "Feature",
+                "properties": {"drone": i + 1},
+                "geometry": {
+                    "type": "Point",
+                    "coordinates": [round(p.lon_deg, 8), round(p.lat_deg, 8)],
+                },
+            }
+        )
     return {
         "type": "FeatureCollection",
         "features": [
-            {"type": "Feature", "properties": {"name": f"paper area, {drones} sub-regions"},
-             "geometry": {"type": "Polygon", "coordinates": [ring]}},
+            {
+                "type": "Feature",
+                "properties": {"name": f"paper area, {drones} sub-regions"},
+                "geometry": {"type": "Polygon", "coordinates": [ring]},
+            },
             *starts,
         ],
     }
@@ -147,16 +157,29 @@ class Simulation:
             origin_args = ["--origin", f"{PAPER_ORIGIN.lat_deg},{PAPER_ORIGIN.lon_deg}"]
         scenario = {
             "seed": spec.seed,
-            "targets": [{"name": f"target-{i + 1}", "x_m": x, "y_m": y}
-                        for i, (x, y) in enumerate(spec.targets)],
+            "targets": [
+                {"name": f"target-{i + 1}", "x_m": x, "y_m": y}
+                for i, (x, y) in enumerate(spec.targets)
+            ],
             "false_positive_rate": spec.false_positive_rate,
         }
         (out / "scenario.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
         plan_dir = out / "plan"
         argv = _python_m(
-            "groundstation.cli", "plan", "--area", str(area), "--drones", str(spec.drones),
-            "--out", str(plan_dir), "--mission-id", spec.name,
-            "--recruit-distance", str(spec.recruit_distance_m), "--quiet", *origin_args,
+            "groundstation.cli",
+            "plan",
+            "--area",
+            str(area),
+            "--drones",
+            str(spec.drones),
+            "--out",
+            str(plan_dir),
+            "--mission-id",
+            spec.name,
+            "--recruit-distance",
+            str(spec.recruit_distance_m),
+            "--quiet",
+            *origin_args,
         )
         import subprocess
 
@@ -188,33 +211,66 @@ class Simulation:
                 start = plan.drone(sysid).start_m
                 home = plane.to_geodetic(start[0], start[1], 0.0)
                 autopilot = self._autopilot(sysid)
-                link = (f"udpout:127.0.0.1:{mav_port}" if autopilot == "px4"
-                        else f"tcpin:127.0.0.1:{ardu_ports[sysid]}")
-                group.start(f"stub{sysid}", _python_m(
-                    "sim_vehicle_stub", "--sysid", str(sysid), "--autopilot", autopilot,
-                    "--link", link, "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m}",
-                    "--speedup", str(spec.speedup),
-                    "--truth-log", str(self.logs / f"truth{sysid}.jsonl"),
-                ))
+                link = (
+                    f"udpout:127.0.0.1:{mav_port}"
+                    if autopilot == "px4"
+                    else f"tcpin:127.0.0.1:{ardu_ports[sysid]}"
+                )
+                group.start(
+                    f"stub{sysid}",
+                    _python_m(
+                        "sim_vehicle_stub",
+                        "--sysid",
+                        str(sysid),
+                        "--autopilot",
+                        autopilot,
+                        "--link",
+                        link,
+                        "--home",
+                        f"{home.lat_deg},{home.lon_deg},{home.alt_m}",
+                        "--speedup",
+                        str(spec.speedup),
+                        "--truth-log",
+                        str(self.logs / f"truth{sysid}.jsonl"),
+                    ),
+                )
             for sysid, mav_port in zip(sysids, mav_ports, strict=True):
                 autopilot = self._autopilot(sysid)
-                link = (f"udpin:127.0.0.1:{mav_port}" if autopilot == "px4"
-                        else f"tcp:127.0.0.1:{ardu_ports[sysid]}")
-                connect = [f"tcp/127.0.0.1:{p}" for s, p in zenoh_ports.items() if s < sysid]
+                link = (
+                    f"udpin:127.0.0.1:{mav_port}"
+                    if autopilot == "px4"
+                    else f"tcp:127.0.0.1:{ardu_ports[sysid]}"
+                )
+                if spec.topology == "router":
+                    connect = [f"tcp/127.0.0.1:{gs_port}"]
+                else:
+                    connect = [f"tcp/127.0.0.1:{p}" for s, p in zenoh_ports.items() if s < sysid]
                 argv = _python_m(
-                    "companion.cli", "--sysid", str(sysid), "--link", link,
-                    "--plan", str(plan_dir), "--log-dir", str(self.logs),
-                    "--scenario", str(self.out / "scenario.yaml"),
-                    "--listen", f"tcp/127.0.0.1:{zenoh_ports[sysid]}",
+                    "companion.cli",
+                    "--sysid",
+                    str(sysid),
+                    "--link",
+                    link,
+                    "--plan",
+                    str(plan_dir),
+                    "--log-dir",
+                    str(self.logs),
+                    "--scenario",
+                    str(self.out / "scenario.yaml"),
+                    "--listen",
+                    f"tcp/127.0.0.1:{zenoh_ports[sysid]}",
                     *[arg for c in connect for arg in ("--connect", c)],
                 )
                 if spec.identify_hold_s is not None:
-                    argv += ["--set", f"identify_hold_s={spec.identify_hold_s}"]
-                group.start(f"companion{sysid}", argv)
-            bus_config = BusConfig(
-                listen=[f"tcp/127.0.0.1:{gs_port}"],
-                connect=[f"tcp/127.0.0.1:{p}" for p in zenoh_ports.values()],
-            )
+                    argv += ["--set", f"mission.identify_hold_s={spec.identify_hold_s}"]
+                group.start(f"companion{sysid}", [*argv, *spec.extra_companion_args])
+            if spec.topology == "router":  # this process routes for the swarm
+                bus_config = BusConfig(mode="router", listen=[f"tcp/127.0.0.1:{gs_port}"])
+            else:
+                bus_config = BusConfig(
+                    listen=[f"tcp/127.0.0.1:{gs_port}"],
+                    connect=[f"tcp/127.0.0.1:{p}" for p in zenoh_ports.values()],
+                )
             try:
                 asyncio.run(self._watch(group, sysids, Keys(plan.mission_id), bus_config))
             except KeyboardInterrupt:
@@ -230,17 +286,19 @@ class Simulation:
     def mission_time_s(self) -> float:
         return (time.time() - self.t0_wall_s) * self.spec.speedup
 
-    async def _watch(self, group: ProcessGroup, sysids: list[int], keys: Keys,
-                     bus_config: BusConfig) -> None:
+    async def _watch(
+        self, group: ProcessGroup, sysids: list[int], keys: Keys, bus_config: BusConfig
+    ) -> None:
         spec = self.spec
         pending = sorted(spec.faults, key=lambda f: f.at_s)
         decoder = WireDecoder(keys)
         phases: dict[int, str] = {}
         last_print = 0.0
         deadline = time.monotonic() + spec.timeout_s
-        async with Bus.open(bus_config) as bus, bus.subscribe(
-            keys.all_drones(Channel.STATE), QueueMode.LATEST
-        ) as states:
+        async with (
+            Bus.open(bus_config) as bus,
+            bus.subscribe(keys.all_drones(Channel.STATE), QueueMode.LATEST) as states,
+        ):
             while True:
                 while (sample := states.get_nowait()) is not None:
                     message = decoder.decode(sample.key, sample.payload)
@@ -256,8 +314,9 @@ class Simulation:
                     print(f"simulate: t={now_s:6.0f} s  every companion has ended", flush=True)
                     return
                 if time.monotonic() > deadline:
-                    print(f"simulate: time limit of {spec.timeout_s:.0f} s reached",
-                          file=sys.stderr)
+                    print(
+                        f"simulate: time limit of {spec.timeout_s:.0f} s reached", file=sys.stderr
+                    )
                     return
                 if time.monotonic() - last_print > 5.0:
                     last_print = time.monotonic()
@@ -268,11 +327,16 @@ class Simulation:
                     print(f"simulate: t={now_s:6.0f} s  {status}", flush=True)
                 await asyncio.sleep(0.1)
 
-    def _inject(self, fault: Fault, group: ProcessGroup, bus: Bus, keys: Keys,
-                now_s: float) -> None:
+    def _inject(
+        self, fault: Fault, group: ProcessGroup, bus: Bus, keys: Keys, now_s: float
+    ) -> None:
         print(f"simulate: t={now_s:6.0f} s  injecting {fault.label()}", flush=True)
-        record: dict[str, Any] = {"fault": fault.label(), "kind": fault.kind,
-                                  "drone": fault.drone, "at_s": round(now_s, 2)}
+        record: dict[str, Any] = {
+            "fault": fault.label(),
+            "kind": fault.kind,
+            "drone": fault.drone,
+            "at_s": round(now_s, 2),
+        }
         if fault.kind == "kill-companion":
             group.kill(f"companion{fault.drone}")
         elif fault.kind == "kill-stub":
@@ -301,11 +365,24 @@ def send_garbage(bus: Bus, keys: Keys, rng: random.Random, count: int = 200) -> 
                 b'"battery_frac":1.0}' % (victim, 10_000 + i)
             )
         else:  # spoofed: a state claiming another sender than its key
-            payload = json.dumps({
-                "v": 1, "type": "state", "sender": victim + 1, "seq": 10_000 + i, "t_s": 1.0,
-                "x_m": 0.0, "y_m": 0.0, "z_m": 20.0, "yaw_rad": 0.0, "vx_m_s": 0.0,
-                "vy_m_s": 0.0, "vz_m_s": 0.0, "phase": "patrol", "battery_frac": 1.0,
-            }).encode()
+            payload = json.dumps(
+                {
+                    "v": 1,
+                    "type": "state",
+                    "sender": victim + 1,
+                    "seq": 10_000 + i,
+                    "t_s": 1.0,
+                    "x_m": 0.0,
+                    "y_m": 0.0,
+                    "z_m": 20.0,
+                    "yaw_rad": 0.0,
+                    "vx_m_s": 0.0,
+                    "vy_m_s": 0.0,
+                    "vz_m_s": 0.0,
+                    "phase": "patrol",
+                    "battery_frac": 1.0,
+                }
+            ).encode()
         bus.put(key, payload)
         sent += 1
     return sent
@@ -314,7 +391,8 @@ def send_garbage(bus: Bus, keys: Keys, rng: random.Random, count: int = 200) -> 
 # ---------------------------------------------------------------------- command line
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
-        "simulate", help="run the simulated SAR mission end to end on loopback",
+        "simulate",
+        help="run the simulated SAR mission end to end on loopback",
         description="Plan, start stub vehicles and companions as processes, fly the mission, "
         "write logs, figures and summary.json.",
     )
@@ -324,16 +402,27 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument("--drones", type=int, default=3)
     p.add_argument("--area", type=Path, help="GeoJSON area (default: the paper's layout)")
     p.add_argument("--targets", help="'X,Y;X,Y' mission-frame metres (default: the paper's)")
-    p.add_argument("--false-positive-rate", type=float, default=0.0,
-                   help="simulated detector false positives per frame")
+    p.add_argument(
+        "--false-positive-rate",
+        type=float,
+        default=0.0,
+        help="simulated detector false positives per frame",
+    )
     p.add_argument("--recruit-distance", type=float, default=1000.0, help="metres")
     p.add_argument("--autopilot", choices=("px4", "ardupilot", "mixed"), default="px4")
     p.add_argument("--speedup", type=float, default=10.0, help="simulated / wall time")
-    p.add_argument("--fault", action="append", default=[], type=Fault.parse,
-                   help="kill-companion:N@T, kill-stub:N@T or garbage@T (mission seconds)")
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        type=Fault.parse,
+        help="kill-companion:N@T, kill-stub:N@T or garbage@T (mission seconds)",
+    )
     p.add_argument("--timeout", type=float, default=900.0, help="wall seconds at most")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--identify-hold", type=float, help="seconds the ring must hold the view")
+    p.add_argument("--topology", choices=("mesh", "router"), default="mesh",
+                   help="zenoh: companions in a full mesh, or all through this process as router")
     p.set_defaults(func=run)
 
 
@@ -366,13 +455,23 @@ def run(args: argparse.Namespace) -> int:
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     spec = SimulationSpec(
-        drones=args.drones, area=args.area, targets=_targets(args.targets),
-        false_positive_rate=args.false_positive_rate, recruit_distance_m=args.recruit_distance,
-        autopilot=args.autopilot, speedup=args.speedup, faults=args.fault,
-        timeout_s=args.timeout, seed=args.seed, identify_hold_s=args.identify_hold,
+        drones=args.drones,
+        area=args.area,
+        targets=_targets(args.targets),
+        false_positive_rate=args.false_positive_rate,
+        recruit_distance_m=args.recruit_distance,
+        autopilot=args.autopilot,
+        speedup=args.speedup,
+        faults=args.fault,
+        timeout_s=args.timeout,
+        seed=args.seed,
+        identify_hold_s=args.identify_hold,
     )
-    print(f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "
-          f"output in {out}", flush=True)
+    print(
+        f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "
+        f"output in {out}",
+        flush=True,
+    )
     sim = Simulation(spec, out)
     run_info = sim.run()
     summary = write_report(out, run_info)
