@@ -128,3 +128,26 @@ def test_coincident_and_collinear_starts_separate_without_nan() -> None:
     last = h.pose_array()[-1]
     distances = [math.dist(last[i, :3], last[j, :3]) for i, j in ((0, 1), (0, 2), (1, 2))]
     assert min(distances) >= PARAMS.sigma_ca_m - PARAMS.ca_ramp_m
+
+
+@pytest.mark.parametrize("speed", [5.0, 8.0])
+def test_squeezed_from_both_sides_and_all_to_one_point(speed: float) -> None:
+    """The cases the pair argument does not cover: a drone held at a point with two teammates
+    flying at it from opposite sides, and six drones all sent to the same point."""
+    bound = pair_separation_bound_m(PARAMS, speed, TAU_S, DT_S, DELAY)
+    line = [Body(1, -40.0, 0.0, 20.0), Body(2, 0.0, 0.0, 20.0), Body(3, 40.0, 0.0, 20.0)]
+    star = [
+        Body(i + 1, 40 * math.cos(i * math.pi / 3), 40 * math.sin(i * math.pi / 3), 20.0)
+        for i in range(6)
+    ]
+    for bodies in (line, star):
+        h = simulate(
+            bodies,
+            lambda t, b: Objective.goto(0.0, 0.0, 20.0, cruise_speed_m_s=speed),
+            40.0,
+            DT_S,
+            TAU_S,
+            DELAY,
+        )
+        assert h.min_pairwise_distance_m() >= bound
+        assert np.isfinite(np.array(h.commands)).all()
