@@ -86,8 +86,12 @@ class ProcessGroup:
         log_file = log_path.open("ab")
         full_env = {**os.environ, "MAVLINK20": "1", **(env or {})}
         process = subprocess.Popen(
-            list(argv), stdout=log_file, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env=full_env, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+            list(argv),
+            stdout=log_file,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=full_env,
+            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         )
         child = Child(name, list(argv), process, log_path, log_file)
         self.children[name] = child

@@ -90,8 +90,12 @@ class RunLogs:
         logs = run / "logs"
         raw_truth = {s: _read_jsonl(logs / f"truth{s}.jsonl") for s in self.plan.drones}
         raw_flight = {s: _read_jsonl(logs / f"drone{s}.jsonl") for s in self.plan.drones}
-        walls = [r["wall_s"] for recs in (*raw_truth.values(), *raw_flight.values())
-                 for r in recs[:1] if "wall_s" in r]
+        walls = [
+            r["wall_s"]
+            for recs in (*raw_truth.values(), *raw_flight.values())
+            for r in recs[:1]
+            if "wall_s" in r
+        ]
         self.wall0_s = min(walls) if walls else 0.0
         self.speedup = speedup or self._speedup_from_logs(raw_truth)
         self.tracks: dict[int, DroneTrack] = {}
@@ -116,8 +120,9 @@ class RunLogs:
     def t_of(self, record: dict[str, Any]) -> float:
         return (float(record.get("wall_s", self.wall0_s)) - self.wall0_s) * self.speedup
 
-    def _track(self, sysid: int, truth: list[dict[str, Any]],
-               flight: list[dict[str, Any]]) -> DroneTrack:
+    def _track(
+        self, sysid: int, truth: list[dict[str, Any]], flight: list[dict[str, Any]]
+    ) -> DroneTrack:
         track = DroneTrack(sysid)
         track.ticks = [r for r in flight if r.get("kind") == "tick"]
         track.events = [r for r in flight if r.get("kind") == "event"]
@@ -127,10 +132,9 @@ class RunLogs:
             track.truth = True
             track.last_truth = truth[-1]
             track.t_s = np.array([self.t_of(r) for r in truth])
-            track.xyz_m = np.array([
-                self.plane.to_enu(GeoPoint(r["lat_deg"], r["lon_deg"], r["alt_m"]))
-                for r in truth
-            ])
+            track.xyz_m = np.array(
+                [self.plane.to_enu(GeoPoint(r["lat_deg"], r["lon_deg"], r["alt_m"])) for r in truth]
+            )
         else:  # no truth: the companion's telemetry
             posed = [r for r in track.ticks if r.get("pose")]
             track.t_s = np.array([self.t_of(r) for r in posed])
@@ -172,8 +176,9 @@ def pair_distances(logs: RunLogs, step_s: float = 0.2) -> tuple[np.ndarray, dict
     return grid, out
 
 
-def _min_over(grid: np.ndarray, distances: dict[str, np.ndarray],
-              window: tuple[float, float] | None = None) -> float | None:
+def _min_over(
+    grid: np.ndarray, distances: dict[str, np.ndarray], window: tuple[float, float] | None = None
+) -> float | None:
     values = []
     for d in distances.values():
         sel = d if window is None else d[(grid >= window[0]) & (grid <= window[1])]
@@ -217,11 +222,18 @@ def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
             if event.get("what") != "alert_out" or not isinstance(event.get("detail"), dict):
                 continue
             alert = event["detail"]
-            entry = by_id.setdefault(alert["target_id"], {
-                "target_id": alert["target_id"], "detecting_drone": alert.get("detector"),
-                "suspected_s": None, "confirmed_s": None, "identified_s": None,
-                "dismissed_s": None, "estimated_m": None,
-            })
+            entry = by_id.setdefault(
+                alert["target_id"],
+                {
+                    "target_id": alert["target_id"],
+                    "detecting_drone": alert.get("detector"),
+                    "suspected_s": None,
+                    "confirmed_s": None,
+                    "identified_s": None,
+                    "dismissed_s": None,
+                    "estimated_m": None,
+                },
+            )
             key = f"{alert['kind']}_s"
             t = round(logs.t_of(event), 2)
             if key in entry and (entry[key] is None or t < entry[key]):
@@ -231,8 +243,11 @@ def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
     reports = sorted(by_id.values(), key=lambda e: e["suspected_s"] or math.inf)
     for entry in reports:
         est = entry["estimated_m"]
-        best = min(logs.true_targets, default=None,
-                   key=lambda t: math.hypot(t["x_m"] - est[0], t["y_m"] - est[1]))
+        best = min(
+            logs.true_targets,
+            default=None,
+            key=lambda t: math.hypot(t["x_m"] - est[0], t["y_m"] - est[1]),
+        )
         if best is not None:
             entry["true_name"] = best.get("name")
             entry["true_m"] = [best["x_m"], best["y_m"]]
@@ -258,8 +273,14 @@ def final_states(logs: RunLogs) -> dict[str, Any]:
         }
         if track.last_truth is not None:
             t = track.last_truth
-            state.update({"mode": t.get("mode"), "armed": t.get("armed"),
-                          "landed": t.get("landed"), "battery": t.get("battery_remaining")})
+            state.update(
+                {
+                    "mode": t.get("mode"),
+                    "armed": t.get("armed"),
+                    "landed": t.get("landed"),
+                    "battery": t.get("battery_remaining"),
+                }
+            )
         if len(track.xyz_m):
             state["position_m"] = [round(float(v), 2) for v in track.xyz_m[-1]]
         states[str(sysid)] = state
@@ -278,8 +299,18 @@ def _phase_marks(logs: RunLogs) -> tuple[list[float], list[float]]:
 
 
 def _colors() -> list[str]:
-    return ["tab:blue", "tab:green", "tab:orange", "tab:red", "tab:purple", "tab:brown",
-            "tab:pink", "tab:gray", "tab:olive", "tab:cyan"]
+    return [
+        "tab:blue",
+        "tab:green",
+        "tab:orange",
+        "tab:red",
+        "tab:purple",
+        "tab:brown",
+        "tab:pink",
+        "tab:gray",
+        "tab:olive",
+        "tab:cyan",
+    ]
 
 
 def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
@@ -303,12 +334,24 @@ def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
             ax.fill(xs, ys, color="0.9", zorder=0)
             ax.plot(xs, ys, color="0.6", lw=0.8, zorder=1)
         knots = np.array([k[1:3] for k in drone.trajectory.knots])
-        ax.plot(knots[:, 0], knots[:, 1], "k--", lw=0.8, zorder=2,
-                label="planned patrol" if i == 0 else None)
+        ax.plot(
+            knots[:, 0],
+            knots[:, 1],
+            "k--",
+            lw=0.8,
+            zorder=2,
+            label="planned patrol" if i == 0 else None,
+        )
         track = logs.tracks[sysid]
         if len(track.xyz_m):
-            ax.plot(track.xyz_m[:, 0], track.xyz_m[:, 1], color=c, lw=1.4, zorder=3,
-                    label=f"UAV #{sysid}")
+            ax.plot(
+                track.xyz_m[:, 0],
+                track.xyz_m[:, 1],
+                color=c,
+                lw=1.4,
+                zorder=3,
+                label=f"UAV #{sysid}",
+            )
         last_t = -math.inf
         for tick in track.ticks:
             pose, cam, t = tick.get("pose"), tick.get("camera"), logs.t_of(tick)
@@ -317,14 +360,22 @@ def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
             last_t = t
             if tick.get("phase") in (DETECT, PHASE3) and cam[1] < -0.05:
                 reach = pose[2] / math.tan(-cam[1])  # view ray to the ground
-                ax.plot([pose[0], pose[0] + reach * math.cos(cam[0])],
-                        [pose[1], pose[1] + reach * math.sin(cam[0])],
-                        color=c, lw=0.5, alpha=0.6, zorder=2)
+                ax.plot(
+                    [pose[0], pose[0] + reach * math.cos(cam[0])],
+                    [pose[1], pose[1] + reach * math.sin(cam[0])],
+                    color=c,
+                    lw=0.5,
+                    alpha=0.6,
+                    zorder=2,
+                )
             else:
                 half_m = pose[2] * math.tan(half_fov)
                 square = affinity.rotate(
                     box(pose[0] - half_m, pose[1] - half_m, pose[0] + half_m, pose[1] + half_m),
-                    cam[0], origin=(pose[0], pose[1]), use_radians=True)
+                    cam[0],
+                    origin=(pose[0], pose[1]),
+                    use_radians=True,
+                )
                 xs, ys = square.exterior.xy
                 ax.fill(xs, ys, color="lightblue", alpha=0.25, zorder=1)
     for target in logs.true_targets:
@@ -349,8 +400,13 @@ def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
     # Fig. 4: pairwise distances during Phase 3.
     grid, distances = pair_distances(logs)
     window = logs.phase3_window()
-    fig, axes = plt.subplots(max(1, len(distances)), 1, figsize=(8, 1.8 * max(1, len(distances))),
-                             sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        max(1, len(distances)),
+        1,
+        figsize=(8, 1.8 * max(1, len(distances))),
+        sharex=True,
+        squeeze=False,
+    )
     for ax, (pair, d) in zip(axes[:, 0], distances.items(), strict=False):
         sel = np.ones_like(grid, dtype=bool)
         if window is not None:
@@ -381,8 +437,7 @@ def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
         ts = np.array([r[0] for r in rows])
         u = np.array([r[1] for r in rows])
         for k in range(4):
-            axes[k].plot(ts, u[:, k], color=colors[i % len(colors)], lw=0.9,
-                         label=f"UAV #{sysid}")
+            axes[k].plot(ts, u[:, k], color=colors[i % len(colors)], lw=0.9, label=f"UAV #{sysid}")
     for ax, name in zip(axes, names, strict=True):
         for t in detect[:1]:
             ax.axvline(t, color="k", lw=1.0)
@@ -433,9 +488,12 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         "min_pair_distance_m": {
             "whole_mission": None if whole is None else round(whole, 3),
             "phase3": None if phase3 is None else round(phase3, 3),
-            "per_pair": {p: (None if not np.isfinite(d).any() else round(float(np.nanmin(d)), 3))
-                         for p, d in distances.items()},
-            "source": "stub truth logs" if all(t.truth for t in logs.tracks.values())
+            "per_pair": {
+                p: (None if not np.isfinite(d).any() else round(float(np.nanmin(d)), 3))
+                for p, d in distances.items()
+            },
+            "source": "stub truth logs"
+            if all(t.truth for t in logs.tracks.values())
             else "companion telemetry (no truth log for some drones)",
         },
         "separation_bound_m": round(bound, 3),
@@ -457,8 +515,10 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
 
 
 def summary_text(summary: dict[str, Any]) -> str:
-    lines = [f"drones: {summary['drones']}   mission time: {summary['mission_time_s']:.0f} s"
-             f"   speed-up: {summary['speedup']:g}"]
+    lines = [
+        f"drones: {summary['drones']}   mission time: {summary['mission_time_s']:.0f} s"
+        f"   speed-up: {summary['speedup']:g}"
+    ]
     for t in summary["targets"]:
         lines.append(
             f"target {t['target_id']}: by drone {t['detecting_drone']}, detected "
@@ -466,8 +526,10 @@ def summary_text(summary: dict[str, Any]) -> str:
             f"{t['identified_s']} s, error {t.get('error_m')} m"
         )
     d = summary["min_pair_distance_m"]
-    lines.append(f"min pair distance: {d['whole_mission']} m (whole), {d['phase3']} m (Phase 3);"
-                 f" sigma_CA {summary['sigma_ca_m']} m, bound {summary['separation_bound_m']} m")
+    lines.append(
+        f"min pair distance: {d['whole_mission']} m (whole), {d['phase3']} m (Phase 3);"
+        f" sigma_CA {summary['sigma_ca_m']} m, bound {summary['separation_bound_m']} m"
+    )
     lines.append(f"coverage: {100 * summary['coverage_fraction']:.1f} % of the area")
     for sysid, s in summary["final_states"].items():
         lines.append(f"drone {sysid}: {s}")
@@ -500,4 +562,3 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 def _run(args: argparse.Namespace) -> int:
     summary = write_report(args.run, {"speedup": args.speedup} if args.speedup else None)
     return 0 if summary["success"] else 1
-

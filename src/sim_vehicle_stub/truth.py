@@ -1,11 +1,13 @@
 """The truth log: one JSON object per line, flushed line by line so a killed stub loses nothing.
 
-The fields are those of `VehicleCore.truth` and are documented in docs/stub.md.
+The fields are those of `VehicleCore.truth` and are documented in docs/stub.md, plus `wall_s`
+(Unix time of the write), on which logs of several vehicles and companions are aligned.
 """
 
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import TextIO
 
@@ -21,7 +23,8 @@ class TruthLog:
     def write(self, record: dict[str, object]) -> None:
         if self._file is None:
             return
-        self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
+        stamped = {**record, "wall_s": round(time.time(), 4)}
+        self._file.write(json.dumps(stamped, separators=(",", ":")) + "\n")
         self._file.flush()
         self.lines += 1
 
