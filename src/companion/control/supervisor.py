@@ -79,7 +79,10 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
     if ring is not None and target is not None and ring.member_ids is None:
         capture2 = (params.ring_capture_radius_factor * ring.radius_m) ** 2
     x, y, z = own.x_m, own.y_m, own.z_m
+    own_id = snap.drone_id
     for n in snap.neighbours:
+        if n.drone_id == own_id:  # our own pose echoed back by the bus: not a neighbour
+            continue
         dx, dy, dz = x - n.x_m, y - n.y_m, z - n.z_m
         d2 = dx * dx + dy * dy + dz * dz
         if not math.isfinite(d2 + n.vx_m_s + n.vy_m_s + n.vz_m_s):

@@ -275,6 +275,13 @@ def test_hysteresis_and_order() -> None:
     assert [t.name for t in tasks] == ["collision:3", "yield", "position", "yaw"]
 
 
+def test_our_own_echo_is_not_a_neighbour() -> None:
+    own = OwnState(0.0, 0.0, 20.0, 0.0)
+    out = Controller().step(snap(own, neighbours=(Neighbour(1, 0.0, 0.0, 20.0),), drone_id=1))
+    assert out.diagnostics.collision_ids == ()
+    assert out.command.as_tuple() == pytest.approx((0.0, 0.0, 0.0, 0.0), abs=1e-12)
+
+
 def test_far_neighbours_cost_one_distance_each_and_add_no_task() -> None:
     own = OwnState(0.0, 0.0, 20.0, 0.0)
     far = tuple(Neighbour(i, 100.0 + i, 50.0, 20.0) for i in range(2, 1000))
