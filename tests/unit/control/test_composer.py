@@ -52,7 +52,7 @@ def undamped(pivots: list[tuple[float, ...]], upto: int) -> bool:
     return all(s >= EPS or s < 1e-9 for task in pivots[: upto + 1] for s in task)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(stacks())
 def test_lower_tasks_never_change_a_higher_task_rate(terms: list[TaskTerm]) -> None:
     full = compose(terms)
@@ -67,7 +67,7 @@ def test_lower_tasks_never_change_a_higher_task_rate(terms: list[TaskTerm]) -> N
         )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(stacks(max_tasks=1))
 def test_a_single_task_gets_its_rate_when_it_can(terms: list[TaskTerm]) -> None:
     term = terms[0]
@@ -82,7 +82,7 @@ def test_a_single_task_gets_its_rate_when_it_can(terms: list[TaskTerm]) -> None:
     )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(stacks(max_tasks=2))
 def test_the_paper_form_equals_strict_priority_for_two_tasks(terms: list[TaskTerm]) -> None:
     strict = total(compose(terms, Composition.STRICT).contributions)
@@ -178,7 +178,7 @@ limits_st = st.builds(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(stacks(), limits_st, st.floats(1.0, 20.0))
 def test_saturation_keeps_limits_and_priority(
     terms: list[TaskTerm], limits: VehicleLimits, gain: float

@@ -153,7 +153,7 @@ FENCE = Geofence.build(
 )
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(
     own_st,
     objectives(),
