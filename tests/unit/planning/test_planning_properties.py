@@ -104,7 +104,7 @@ def _check(result: PlanResult, flyable: Polygon, blocked: list[Polygon]) -> None
     assert max(areas) / min(areas) - 1.0 <= 0.01
     for r in regions:
         assert isinstance(r, Polygon) and r.is_valid
-        assert compactness(r) > 0.05  # no slivers
+        assert compactness(r) > 0.2  # no slivers (a 1:10 rectangle is 0.26)
     params = result.plan.parameters
     for d in result.drones:
         traj = result.plan.drones[d.sysid].trajectory
