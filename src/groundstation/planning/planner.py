@@ -175,17 +175,7 @@ def plan_local(
     if starts is not None and len(starts) != n_drones:
         raise PlanError(f"{len(starts)} start points for {n_drones} drones")
 
-    blocked = shapely.union_all([*no_fly, *(Polygon(h) for h in area.interiors)])
-    flyable_parts = polygons_of(area.difference(blocked), 1.0)
-    if not flyable_parts:
-        raise PlanError("the no-fly zones and holes cover the whole area")
-    if len(flyable_parts) > 1:
-        sizes = ", ".join(f"{p.area:.0f}" for p in sorted(flyable_parts, key=lambda p: -p.area))
-        raise PlanError(
-            f"the flyable area is in {len(flyable_parts)} separate parts ({sizes} m^2): "
-            "plan each part on its own"
-        )
-    flyable = flyable_parts[0]
+    blocked, flyable = _flyable(area, no_fly)
     spacing_m = fp.swath_m * (1.0 - opts.side_overlap)
     fp_area = fp.swath_m * (fp.back_m + fp.front_m)
     share = flyable.area / n_drones
@@ -204,11 +194,10 @@ def plan_local(
     # later overlay operations (coverage, metrics, users' GIS) robust.
     flyable = _snap(flyable)
     regions = [_snap(r) for r in partition(flyable, n_drones, progress)]
-    if starts is None:
-        order = sorted(
+    if starts is None:  # west to east
+        region_of = sorted(
             range(n_drones), key=lambda j: (regions[j].centroid.x, regions[j].centroid.y)
         )
-        region_of = order
     else:
         region_of = _assign(regions, starts)
 
@@ -218,33 +207,10 @@ def plan_local(
         entry_router = Router(_component_with_all(free, starts))
 
     drones: list[DroneResult] = []
-    yaw_rate = math.radians(opts.yaw_rate_deg_s)
     for i, sysid in enumerate(sysids):
-        region = regions[region_of[i]]
         start = starts[i] if starts is not None else None
-        cov = plan_coverage(region, fp, spacing_m, start, entry_router)
-        knots, turns = knots_for_path(
-            cov.waypoints, opts.altitude_m, opts.cruise_speed_m_s, opts.max_accel_m_s2, yaw_rate
-        )
-        traj = Trajectory(knots=knots)
-        entry_len = _path_length(cov.waypoints[: cov.entry_vertices])
-        total_len = traj.length_m()
-        covered = float(region.intersection(swept_area(cov.waypoints, fp)).area) / float(
-            region.area
-        )
-        metrics = Metrics(
-            area_m2=round(float(region.area), 3),
-            path_length_m=round(total_len, 3),
-            entry_length_m=round(entry_len, 3),
-            turns=turns,
-            flight_time_s=round(traj.duration_s, 3),
-            covered_fraction=round(covered, 6),
-            path_ratio=round((total_len - entry_len) / (float(region.area) / spacing_m), 4),
-        )
         drones.append(
-            DroneResult(
-                sysid, region, start if start is not None else cov.waypoints[0], cov, traj, metrics
-            )
+            _plan_drone(sysid, regions[region_of[i]], start, fp, spacing_m, opts, entry_router)
         )
         if progress is not None:
             progress("coverage", i + 1, n_drones)
@@ -291,6 +257,57 @@ def plan_local(
         },
     )
     return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all)
+
+
+def _flyable(area: Polygon, no_fly: list[Polygon]) -> tuple[BaseGeometry, Polygon]:
+    """(everything not to be flown over: holes and no-fly zones, the one flyable polygon)."""
+    blocked = shapely.union_all([*no_fly, *(Polygon(h) for h in area.interiors)])
+    parts = polygons_of(area.difference(blocked), 1.0)
+    if not parts:
+        raise PlanError("the no-fly zones and holes cover the whole area")
+    if len(parts) > 1:
+        sizes = ", ".join(f"{p.area:.0f}" for p in sorted(parts, key=lambda p: -p.area))
+        raise PlanError(
+            f"the flyable area is in {len(parts)} separate parts ({sizes} m^2): "
+            "plan each part on its own"
+        )
+    return blocked, parts[0]
+
+
+def _plan_drone(
+    sysid: int,
+    region: Polygon,
+    start: Point | None,
+    fp: Footprint,
+    spacing_m: float,
+    opts: PlanOptions,
+    entry_router: Router | None,
+) -> DroneResult:
+    cov = plan_coverage(region, fp, spacing_m, start, entry_router)
+    knots, turns = knots_for_path(
+        cov.waypoints,
+        opts.altitude_m,
+        opts.cruise_speed_m_s,
+        opts.max_accel_m_s2,
+        math.radians(opts.yaw_rate_deg_s),
+    )
+    traj = Trajectory(knots=knots)
+    area_m2 = float(region.area)
+    entry_m = _path_length(cov.waypoints[: cov.entry_vertices])
+    total_m = traj.length_m()
+    covered = float(region.intersection(swept_area(cov.waypoints, fp)).area) / area_m2
+    metrics = Metrics(
+        area_m2=round(area_m2, 3),
+        path_length_m=round(total_m, 3),
+        entry_length_m=round(entry_m, 3),
+        turns=turns,
+        flight_time_s=round(traj.duration_s, 3),
+        covered_fraction=round(covered, 6),
+        path_ratio=round((total_m - entry_m) / (area_m2 / spacing_m), 4),
+    )
+    return DroneResult(
+        sysid, region, start if start is not None else cov.waypoints[0], cov, traj, metrics
+    )
 
 
 def _snap(poly: Polygon) -> Polygon:
