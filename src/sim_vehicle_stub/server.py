@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,10 +68,14 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
             for reply in core.handle(rx.msg, now_s):
                 transport.send(reply, peer=rx.peer)
 
+    timing = _TickTiming()
+
     async def tick() -> None:
         truth_period_s = 1.0 / options.truth_rate_hz
         next_truth_s = clock.now_s()
+        planned_wall_s = time.monotonic()
         while not stop.is_set():
+            timing.record(time.monotonic() - planned_wall_s)
             now_s = clock.now_s()
             broadcast(core.step(now_s))
             broadcast(core.telemetry_due(now_s))
@@ -79,8 +84,12 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
                 next_truth_s = max(next_truth_s + truth_period_s, now_s)
             wake_s = min(core.next_due_s(), next_truth_s if truth is not None else now_s + 1.0)
             wall_s = (wake_s - clock.now_s()) / options.speedup
-            await asyncio.sleep(min(MAX_TICK_WALL_S, max(MIN_TICK_WALL_S, wall_s)))
+            sleep_s = min(MAX_TICK_WALL_S, max(MIN_TICK_WALL_S, wall_s))
+            planned_wall_s = time.monotonic() + sleep_s
+            await asyncio.sleep(sleep_s)
 
+    wall_start_s = time.monotonic()
+    sim_start_s = clock.now_s()
     try:
         async with asyncio.TaskGroup() as group:
             group.create_task(receive())
@@ -101,4 +110,33 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
             stats.bad_prefix, stats.bad_other, stats.unknown_msgid, core.counters.wrong_target,
             core.counters.setpoints_refused,
         )
+        wall_s = max(1e-9, time.monotonic() - wall_start_s)
+        c = core.counters
+        due = c.telemetry_sent + c.telemetry_skipped
+        _log.info(
+            "timing: rtf %.2f over %.1f s wall; telemetry sent %d of %d due (%.1f%%); "
+            "%d ticks, lateness mean %.1f ms, max %.1f ms",
+            (clock.now_s() - sim_start_s) / wall_s, wall_s, c.telemetry_sent, due,
+            100.0 * c.telemetry_sent / due if due else 100.0, timing.ticks,
+            1000.0 * timing.mean_late_s, 1000.0 * timing.max_late_s,
+        )
     return core
+
+
+class _TickTiming:
+    """How late the ticker woke up compared with when it meant to (wall seconds)."""
+
+    def __init__(self) -> None:
+        self.ticks = 0
+        self.total_late_s = 0.0
+        self.max_late_s = 0.0
+
+    def record(self, late_s: float) -> None:
+        self.ticks += 1
+        late_s = max(0.0, late_s)
+        self.total_late_s += late_s
+        self.max_late_s = max(self.max_late_s, late_s)
+
+    @property
+    def mean_late_s(self) -> float:
+        return self.total_late_s / self.ticks if self.ticks else 0.0

@@ -58,6 +58,7 @@ MAX_SETPOINT_YAW_RATE_RAD_S = 20.0
 MAX_SETPOINT_YAW_RAD = 4.0 * math.pi
 TARGET_REACHED_M = 0.3
 LAND_DISARM_DELAY_ARDUPILOT_S = 1.0
+MAX_CATCH_UP = 10  # stream messages sent at once for one stream after the loop fell behind
 
 # type_mask bits of SET_POSITION_TARGET_LOCAL_NED
 _POS_BITS = 0b111
@@ -119,6 +120,8 @@ class Counters:
     commands_executed: int = 0
     commands_duplicate: int = 0
     handler_errors: int = 0
+    telemetry_sent: int = 0
+    telemetry_skipped: int = 0  # stream messages dropped because the loop fell behind
 
 
 @dataclass(frozen=True, slots=True)
@@ -930,7 +933,7 @@ class VehicleCore:
         return self._intervals_s.get(msg_id)
 
     def telemetry_due(self, now_s: float) -> list[MAVLinkMessage]:
-        """Every stream message due at now_s (at most 3 per stream, to catch up after a stall)."""
+        """Every stream message due at now_s (a few per stream at most, to catch up a stall)."""
         out: list[MAVLinkMessage] = []
         ready = self.ready(now_s)
         for msg_id, interval_s in list(self._intervals_s.items()):
@@ -938,10 +941,11 @@ class VehicleCore:
             if due > now_s:
                 continue
             count = 0
-            while due <= now_s and count < 3:
+            while due <= now_s and count < MAX_CATCH_UP:
                 due += interval_s
                 count += 1
-            if due <= now_s:
+            if due <= now_s:  # too far behind: skip the rest, and count them
+                self.counters.telemetry_skipped += int((now_s - due) // interval_s) + 1
                 due = now_s + interval_s
             self._next_due_s[msg_id] = due
             if msg_id in _NEEDS_ESTIMATE and not ready:
@@ -951,6 +955,7 @@ class VehicleCore:
                 continue
             message = self._build(msg_id, now_s)
             out.extend([message] * count)
+            self.counters.telemetry_sent += count
         return out
 
     def next_due_s(self) -> float:
