@@ -229,8 +229,8 @@ def make_local(
     lats = [p[1] for p in all_pts]
     if max(lons) - min(lons) > 180.0:
         raise PlanError("the area crosses the antimeridian; a local tangent plane cannot hold it")
-    if starts:
-        _check_not_swapped(lons, lats, starts[0])
+    for reference in (*(starts or [])[:1], *([origin] if origin is not None else [])):
+        _check_not_swapped(lons, lats, reference)
     if origin is None:
         origin = GeoPoint(0.5 * (min(lats) + max(lats)), 0.5 * (min(lons) + max(lons)), 0.0)
     plane = LocalTangentPlane(origin)
@@ -272,9 +272,10 @@ def make_local(
     return LocalArea(origin, plane, area, no_fly, start_pts, sysids)
 
 
-def _check_not_swapped(lons: list[float], lats: list[float], start: GeoPoint) -> None:
-    """PlanError if the area is far from the start points but its [lat, lon] reading is near."""
-    plane = LocalTangentPlane(GeoPoint(start.lat_deg, start.lon_deg))
+def _check_not_swapped(lons: list[float], lats: list[float], reference: GeoPoint) -> None:
+    """PlanError if the area is far from a point given on the command line (a start point, the
+    origin) but its [lat, lon] reading is near it."""
+    plane = LocalTangentPlane(GeoPoint(reference.lat_deg, reference.lon_deg))
     lon_c, lat_c = 0.5 * (min(lons) + max(lons)), 0.5 * (min(lats) + max(lats))
     e, n, _ = plane.to_enu(GeoPoint(lat_c, lon_c))
     if math.hypot(e, n) <= MAX_TANGENT_PLANE_RADIUS_M or not -90.0 <= lon_c <= 90.0:
@@ -283,7 +284,8 @@ def _check_not_swapped(lons: list[float], lats: list[float], start: GeoPoint) ->
     if math.hypot(e, n) <= MAX_TANGENT_PLANE_RADIUS_M:
         raise PlanError(
             "area coordinates look swapped: read as GeoJSON [longitude, latitude] the area is far "
-            "from the start points, read as [latitude, longitude] it is next to them"
+            f"from {reference.lat_deg},{reference.lon_deg} (given on the command line), read as "
+            "[latitude, longitude] it is next to it"
         )
 
 

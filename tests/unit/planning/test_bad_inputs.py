@@ -174,6 +174,14 @@ def test_swapped_area_is_recognised_from_the_start_points(
     assert "area coordinates look swapped" in err
 
 
+def test_swapped_area_is_recognised_from_the_origin(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    swapped = fc(polygon([[lat, lon] for lon, lat in rect_m(0, 0, 600, 300)]))
+    err = run_bad(tmp_path, capsys, swapped, "--origin", f"{LAT0},{LON0}")
+    assert "area coordinates look swapped" in err
+
+
 def test_area_too_small_for_one_footprint(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
