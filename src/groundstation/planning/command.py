@@ -142,8 +142,11 @@ def run(args: argparse.Namespace) -> int:
     local = make_local(geo, origin, starts_geo)
     sysids = _sysids(args.sysids)
     starts = local.starts or None
-    if sysids is None and starts is not None and all(s is not None for s in local.start_sysids):
-        sysids = [int(s) for s in local.start_sysids if s is not None]
+    given = [s for s in local.start_sysids if s is not None]
+    if given and len(given) != len(local.start_sysids):
+        raise PlanError("either every start point or none has a 'drone' property", str(args.area))
+    if sysids is None and given:
+        sysids = given
     n = args.drones
     if n is None:
         if starts is None:

@@ -155,6 +155,22 @@ def run_bad(
             "",
         ),
         (fc(FIELD, point_m(0, -50), point_m(50, -50)), "2 start points for 3 drones", ""),
+        (
+            fc(FIELD, point_m(0, -50, drone=4), point_m(50, -50), point_m(90, -50, drone=6)),
+            "either every start point or none has a 'drone' property",
+            "area.geojson",
+        ),
+        (
+            fc(
+                FIELD,
+                point_m(0, -50, drone=4),
+                point_m(50, -50, drone=4),
+                point_m(90, -50, drone=6),
+            ),
+            "3 distinct drone ids, got [4, 4, 6]",
+            "",
+        ),
+        (fc(FIELD, point_m(0, -50, drone=0)), "MAVLink system id 1..255", "features[1]"),
     ],
 )
 def test_bad_area_files(
