@@ -1,0 +1,267 @@
+"""`groundstation monitor`: a live terminal view of the swarm, from the bus.
+
+    groundstation monitor plan/ --connect tcp/10.0.0.11:7447
+    groundstation monitor --mission paper --once          # one frame after 2 s, then exit
+
+Per drone: its link (`ok`; `stale` when its last state is older than `--stale` seconds; `gone`
+when its liveliness token vanished; `wait` with a token but no state yet), phase, position in the
+mission frame, battery, link age (seconds since its last state arrived), alerts it sent, the
+target it works on. Per target (by id): its furthest status (suspected, dismissed, confirmed,
+identified), position, detecting drone, the drones that reported it.
+
+On a terminal the frame is redrawn in place (ANSI cursor home + clear) every `--interval`; when
+stdout is not a terminal (a pipe, a log) frames are printed one after the other, each headed by
+a `---` line. `--duration S` stops after S seconds, `--once` prints only the last frame (after
+`--duration`, default 2 s). The view (`SwarmView`) and the rendering (`render`) are pure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from groundstation.distribute import add_bus_arguments, bus_config_from, plan_file
+from swarmcore.bus import Bus, BusSample, QueueMode
+from swarmcore.errors import ConfigError
+from swarmcore.plan import load_plan
+from swarmcore.wire import (
+    AlertKind,
+    Channel,
+    DroneState,
+    Keys,
+    TargetAlert,
+    WireDecoder,
+    WireModel,
+)
+
+DEFAULT_STALE_S = 2.0
+DEFAULT_INTERVAL_S = 1.0
+ONCE_DURATION_S = 2.0
+CLEAR = "\x1b[H\x1b[2J"
+
+_RANK = {AlertKind.SUSPECTED: 0, AlertKind.DISMISSED: 1, AlertKind.CONFIRMED: 2,
+         AlertKind.IDENTIFIED: 3}
+
+
+@dataclass
+class DroneView:
+    sysid: int
+    state: DroneState | None = None
+    received_s: float | None = None  # monotonic time its last state arrived
+    alive: bool | None = None  # liveliness token: True present, False vanished, None unknown
+    alerts: int = 0
+
+    def link(self, now_s: float, stale_after_s: float) -> str:
+        if self.alive is False:
+            return "gone"
+        if self.received_s is None:
+            return "wait"
+        return "stale" if now_s - self.received_s > stale_after_s else "ok"
+
+
+@dataclass
+class TargetView:
+    target_id: str
+    status: AlertKind
+    x_m: float
+    y_m: float
+    detector: int
+    reporters: set[int] = field(default_factory=set)
+
+
+@dataclass
+class SwarmView:
+    """What the monitor knows, folded from states, alerts and liveliness changes. No I/O."""
+
+    drones: dict[int, DroneView] = field(default_factory=dict)
+    targets: dict[str, TargetView] = field(default_factory=dict)
+
+    def _drone(self, sysid: int) -> DroneView:
+        return self.drones.setdefault(sysid, DroneView(sysid))
+
+    def on_state(self, state: DroneState, now_s: float) -> None:
+        drone = self._drone(state.sender)
+        drone.state = state
+        drone.received_s = now_s
+        if drone.alive is False:
+            drone.alive = None  # states again after its token went: back, token unknown yet
+
+    def on_alert(self, alert: TargetAlert) -> None:
+        self._drone(alert.sender).alerts += 1
+        target = self.targets.get(alert.target_id)
+        if target is None:
+            target = self.targets[alert.target_id] = TargetView(
+                alert.target_id, alert.kind, alert.x_m, alert.y_m, alert.detector
+            )
+        elif _RANK[alert.kind] >= _RANK[target.status]:
+            target.status = alert.kind
+            target.x_m, target.y_m = alert.x_m, alert.y_m
+        target.reporters.add(alert.sender)
+
+    def on_liveliness(self, sysid: int, alive: bool) -> None:
+        self._drone(sysid).alive = alive
+
+    def apply(self, message: WireModel, now_s: float) -> None:
+        if isinstance(message, DroneState):
+            self.on_state(message, now_s)
+        elif isinstance(message, TargetAlert):
+            self.on_alert(message)
+
+
+def _num(value: float, width: int, digits: int = 1) -> str:
+    return f"{value:>{width}.{digits}f}" if math.isfinite(value) else f"{'-':>{width}}"
+
+
+def render(
+    view: SwarmView, now_s: float, mission: str, *, stale_after_s: float = DEFAULT_STALE_S,
+    clock_text: str = "",
+) -> str:
+    """The view as text lines: a header, one line per drone, one line per target."""
+    links = {s: d.link(now_s, stale_after_s) for s, d in view.drones.items()}
+    up = sum(1 for link in links.values() if link == "ok")
+    lines = [
+        f"mission {mission}  drones {len(view.drones)} (ok {up})  targets {len(view.targets)}"
+        + (f"  {clock_text}" if clock_text else ""),
+        f"{'drone':>5} {'link':<5} {'phase':<9} {'x_m':>8} {'y_m':>8} {'z_m':>6} {'batt':>5} "
+        f"{'age_s':>6} {'alerts':>6}  target",
+    ]
+    if not view.drones:
+        lines.append("  (no drone seen yet)")
+    for sysid in sorted(view.drones):
+        d = view.drones[sysid]
+        s = d.state
+        age = "-" if d.received_s is None else f"{now_s - d.received_s:.1f}"
+        if s is None:
+            cells = f"{'-':<9} {'-':>8} {'-':>8} {'-':>6} {'-':>5}"
+            target = "-"
+        else:
+            cells = (f"{s.phase.value:<9} {_num(s.x_m, 8)} {_num(s.y_m, 8)} {_num(s.z_m, 6)} "
+                     f"{s.battery_frac:>5.0%}")
+            target = s.target_id or "-"
+        lines.append(f"{sysid:>5} {links[sysid]:<5} {cells} {age:>6} {d.alerts:>6}  {target}")
+    if view.targets:
+        lines.append(f"{'target':<10} {'status':<10} {'x_m':>8} {'y_m':>8} {'by':>3}  reported by")
+    for target_id in sorted(view.targets):
+        t = view.targets[target_id]
+        reporters = ",".join(str(r) for r in sorted(t.reporters))
+        lines.append(f"{t.target_id:<10} {t.status.value:<10} {_num(t.x_m, 8)} {_num(t.y_m, 8)} "
+                     f"{t.detector:>3}  {reporters}")
+    return "\n".join(lines)
+
+
+async def watch(
+    bus: Bus,
+    keys: Keys,
+    *,
+    duration_s: float | None,
+    interval_s: float = DEFAULT_INTERVAL_S,
+    on_frame: Callable[[SwarmView, float], None] | None = None,
+    view: SwarmView | None = None,
+) -> SwarmView:
+    """Fold what arrives on the bus into a view; call `on_frame(view, now_s)` every
+    `interval_s` (and once at the end). Ends after `duration_s` (None: when cancelled)."""
+    if not interval_s > 0.0:
+        raise ValueError("interval_s must be positive")
+    view = view if view is not None else SwarmView()
+    decoder = WireDecoder(keys)
+
+    def decode(sample: BusSample) -> WireModel | None:
+        return None if sample.deleted else decoder.decode(sample.key, sample.payload)
+
+    start_s = time.monotonic()
+    end_s = math.inf if duration_s is None else start_s + duration_s
+    next_frame_s = start_s + interval_s
+    async with (
+        bus.subscribe_decoded(keys.all_drones(Channel.STATE), decode, QueueMode.LATEST) as states,
+        bus.subscribe_decoded(keys.all_drones(Channel.ALERT), decode, QueueMode.FIFO) as alerts,
+        bus.subscribe_liveliness(keys.all_alive) as alive,
+    ):
+        while True:
+            now_s = time.monotonic()
+            while (change := alive.get_nowait()) is not None:
+                sysid = keys.parse_alive(change.key)
+                if sysid is not None:
+                    view.on_liveliness(sysid, change.alive)
+            for sub in (states, alerts):
+                while (message := sub.get_nowait()) is not None:
+                    view.apply(message, now_s)
+            if now_s >= end_s:
+                break
+            if on_frame is not None and now_s >= next_frame_s:
+                on_frame(view, now_s)
+                next_frame_s = now_s + interval_s
+            await asyncio.sleep(min(0.05, max(0.0, end_s - now_s)))
+    if on_frame is not None:
+        on_frame(view, time.monotonic())
+    return view
+
+
+# ---------------------------------------------------------------------- command line
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = subparsers.add_parser(
+        "monitor", help="live terminal view of the swarm (phase, position, battery, alerts)",
+        description="Watch the drones' states, alerts and liveliness on the bus.")
+    p.add_argument("plan_dir", type=Path, nargs="?", metavar="PLAN_DIR",
+                   help="plan directory or plan.yaml (gives the mission id)")
+    p.add_argument("--mission", help="mission id (instead of PLAN_DIR)")
+    add_bus_arguments(p)
+    p.add_argument("--interval", type=float, default=DEFAULT_INTERVAL_S,
+                   help=f"seconds between frames (default {DEFAULT_INTERVAL_S:g})")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--once", action="store_true",
+                   help=f"print one frame after --duration (default {ONCE_DURATION_S:g} s), exit")
+    p.add_argument("--stale", type=float, default=DEFAULT_STALE_S,
+                   help=f"a state older than this is stale, s (default {DEFAULT_STALE_S:g})")
+    p.add_argument("--plain", action="store_true", help="no in-place redraw even on a terminal")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if (args.plan_dir is None) == (args.mission is None):
+        raise ConfigError("give PLAN_DIR or --mission (one of them)")
+    mission = (load_plan(plan_file(args.plan_dir)).mission_id if args.plan_dir is not None
+               else args.mission)
+    try:
+        keys = Keys(mission)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    duration_s = args.duration
+    if args.once and duration_s is None:
+        duration_s = ONCE_DURATION_S
+    if (duration_s is not None and not duration_s > 0) or not args.interval > 0:
+        raise ConfigError("--duration and --interval must be positive")
+    if not args.stale > 0:
+        raise ConfigError("--stale must be positive")
+    in_place = sys.stdout.isatty() and not args.plain
+    config = bus_config_from(args)
+    t0 = time.monotonic()
+    frames: list[str] = []
+
+    def frame(view: SwarmView, now_s: float) -> None:
+        text = render(view, now_s, mission, stale_after_s=args.stale,
+                      clock_text=f"t={now_s - t0:.1f} s")
+        if args.once:
+            frames[:] = [text]
+        elif in_place:
+            sys.stdout.write(CLEAR + text + "\n")
+            sys.stdout.flush()
+        else:
+            print(f"--- {time.strftime('%H:%M:%S')}\n{text}", flush=True)
+
+    async def go() -> None:
+        async with Bus.open(config) as bus:
+            await watch(bus, keys, duration_s=duration_s, interval_s=args.interval,
+                        on_frame=frame)
+
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(go())
+    if args.once and frames:
+        print(frames[-1])
+    return 0
