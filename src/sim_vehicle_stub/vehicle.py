@@ -213,6 +213,7 @@ class VehicleCore:
             "REQUEST_DATA_STREAM": self._on_request_data_stream,
         }
         self._unknown_types: set[str] = set()
+        self._geodetic_cache: tuple[Vec3, GeoPoint] | None = None
 
     # ================================================================ derived state
     @property
@@ -1015,6 +1016,16 @@ class VehicleCore:
             landed = _M.MAV_LANDED_STATE_IN_AIR
         return _M.MAVLink_extended_sys_state_message(_M.MAV_VTOL_STATE_MC, landed)
 
+    def _geodetic(self, north_m: float, east_m: float, down_m: float) -> GeoPoint:
+        """The geodetic point of a local NED position (the last answer is reused)."""
+        key = (north_m, east_m, down_m)
+        if self._geodetic_cache is not None and self._geodetic_cache[0] == key:
+            return self._geodetic_cache[1]
+        east, north, up = ned_to_enu(north_m, east_m, down_m)
+        point = self.plane.to_geodetic(east, north, up)
+        self._geodetic_cache = (key, point)
+        return point
+
     def reported_position_ned_m(self) -> Vec3:
         s = self.state
         n, e, d = self._gps_offset
@@ -1023,8 +1034,7 @@ class VehicleCore:
     def global_position_int(self, now_s: float) -> MAVLinkMessage:
         s = self.state
         n, e, d = self.reported_position_ned_m()
-        east, north, up = ned_to_enu(n, e, d)
-        point = self.plane.to_geodetic(east, north, up)
+        point = self._geodetic(n, e, d)
         hdg = round(math.degrees(s.yaw_rad) * 100) % 36000
         return _M.MAVLink_global_position_int_message(
             self.time_boot_ms(now_s), round(point.lat_deg * 1e7),
@@ -1076,8 +1086,7 @@ class VehicleCore:
     def gps_raw_int(self, now_s: float) -> MAVLinkMessage:
         ready = self.ready(now_s)
         n, e, d = self.reported_position_ned_m()
-        east, north, up = ned_to_enu(n, e, d)
-        point = self.plane.to_geodetic(east, north, up)
+        point = self._geodetic(n, e, d)
         s = self.state
         cog = round(math.degrees(math.atan2(s.ve_m_s, s.vn_m_s)) * 100) % 36000
         return _M.MAVLink_gps_raw_int_message(
@@ -1117,8 +1126,7 @@ class VehicleCore:
     def truth(self, now_s: float) -> dict[str, object]:
         """The true state (no GPS noise) as a flat JSON-able record; see docs/stub.md."""
         s = self.state
-        east, north, up = ned_to_enu(s.north_m, s.east_m, s.down_m)
-        point = self.plane.to_geodetic(east, north, up)
+        point = self._geodetic(s.north_m, s.east_m, s.down_m)
         return {
             "time_s": round(now_s - self.boot_s, 4),
             "sysid": self.sysid,

@@ -130,3 +130,24 @@ def test_message_for_another_system_is_dropped_and_counted():
                                               0, 0, 0, 0))
     assert c.handle(msg, 0.0) == []
     assert c.counters.wrong_target == 1 and not c.armed
+
+
+def test_gps_noise_is_off_by_default_and_seeded_when_on():
+    quiet = core("px4")
+    run(quiet, 0.0, 2.0)
+    assert quiet.reported_position_ned_m() == quiet.state.position_ned_m
+
+    def noisy_run(seed: int) -> list[tuple[float, float, float]]:
+        c = VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), ready_after_s=0.0,
+                                   gps_noise_m=1.0, gps_seed=seed), now_s=0.0)
+        out = []
+        for i in range(1, 200):
+            c.step(i * 0.05)
+            out.append(c.reported_position_ned_m())
+        return out
+
+    a, b = noisy_run(3), noisy_run(3)
+    assert a == b
+    assert a != noisy_run(4)
+    assert max(abs(n) for n, _, _ in a) > 0.05
+    assert max(abs(n) for n, _, _ in a) < 6.0  # sigma 1 m: bounded
