@@ -11,7 +11,8 @@ simulation's time limit (`--window-s` plus a start-up allowance of 1.2 s per dro
 need not finish). Two latency probes (bench_agent.py --probe: a DroneState at 10 Hz each, sender
 wall time in t_s) join the same zenoh network (connected to this process's session, the router
 in `router` cases) while the swarm flies. Measured over the steady window (from 2 s after the
-last companion's first tick to the first companion's last tick):
+last companion's first tick, and not before every companion that ever saw all its teammates at
+once has done so, to the first companion's last tick):
 - ticking: companions that wrote tick records / N;
 - tick-interval median / p99 / max over every companion (wall_s of consecutive tick records) and
   `late>1T`, the share of intervals over two periods (100 ms at 20 Hz);
@@ -209,6 +210,13 @@ def analyse(result: SwarmResult, out: Path, sampler: ba.CpuSampler | None, probe
         result.note = result.note or "no companion ticked"
         return
     start = max(w[0] for w in walls.values()) + STEADY_SKIP_S
+    if n > 1:  # and once every companion that ever saw all its teammates has seen them
+        full = [
+            next((float(r["wall_s"]) for r in recs if r.get("kind") == "tick"
+                  and len(r.get("neighbours") or []) >= n - 1), math.nan)
+            for recs in flights.values()
+        ]
+        start = max([start, *(f for f in full if math.isfinite(f))])
     end = min(w[-1] for w in walls.values())
     result.window_s = end - start
     if result.window_s < 5.0:
