@@ -10,8 +10,8 @@ For each drone of the plan the ground station publishes a `PlanOffer` on
   drone acknowledges and what its flight log records at start, so the ack, the log and the plan
   on disk can be matched. The text carries the whole plan (teammates' regions and start points
   give every drone the swarm's keep-in polygon); when that would exceed the wire's 1 MiB limit,
-  teammates' trajectories are cut to their first and last knots (`offer_plan`: a drone flies only
-  its own trajectory, and `drone_digest` does not change). Still too large: a `PlanError`.
+  teammates' trajectories are cut to their first and last knots (`make_offers`: a drone flies
+  only its own trajectory, and `drone_digest` does not change). Still too large: a `PlanError`.
 - an offer not yet answered is sent again every `resend_s`; a drone whose liveliness token
   (`sar/<m>/alive/<id>`) appears is offered its plan at once (a late start); a drone whose token
   vanishes after it had answered waits again and is re-offered (a restart: the new process
@@ -35,10 +35,13 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from swarmcore.bus import Bus, BusConfig, LivelinessChange, QueueMode, Subscription
 from swarmcore.errors import ConfigError, PlanError
-from swarmcore.plan import DronePlan, Plan, Trajectory, drone_digest, load_plan, plan_to_yaml
+from swarmcore.plan import DronePlan, Plan, Trajectory, drone_digest, load_plan
 from swarmcore.wire import (
     GROUND_STATION_ID,
     MAX_PAYLOAD_BYTES,
@@ -59,6 +62,32 @@ DEFAULT_RESEND_S = 1.0
 
 
 # ---------------------------------------------------------------------- offers (pure)
+def _represent_list(dumper: yaml.SafeDumper, data: list[Any]) -> yaml.Node:
+    flow = all(isinstance(v, int | float) and not isinstance(v, bool) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+def _offer_dumper() -> type[Any]:
+    """plan_to_yaml's layout (lists of numbers on one line), with libyaml's emitter if present:
+    the offers of a large swarm are written in seconds instead of minutes. The digest is of the
+    plan's content, not of this text."""
+    base = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    dumper: type[Any] = type("_OfferDumper", (base,), {})
+    dumper.add_representer(list, _represent_list)
+    return dumper
+
+
+_OFFER_DUMPER = _offer_dumper()
+
+
+def offer_yaml(plan: Plan) -> str:
+    """The plan as YAML text for an offer (`swarmcore.plan.plan_from_yaml` reads it back)."""
+    data = plan.model_dump(mode="json")
+    data["drones"] = {int(k): v for k, v in data["drones"].items()}
+    return yaml.dump(data, Dumper=_OFFER_DUMPER, sort_keys=False, default_flow_style=False,
+                     width=120)
+
+
 def _trimmed(entry: DronePlan) -> DronePlan:
     """A teammate's entry with its trajectory cut to its first and last knots (no metrics)."""
     knots = entry.trajectory.knots
@@ -78,28 +107,49 @@ def _offer_for(plan: Plan, sysid: int, text: str, seq: int) -> PlanOffer:
     )
 
 
-def offer_plan(plan: Plan, sysid: int) -> Plan:
-    """The plan document drone `sysid` is sent: the whole plan if its offer fits the wire's
-    limit, else the plan with teammates' trajectories cut to their end knots. PlanError if even
-    that does not fit, or if the plan has no entry for `sysid`."""
-    plan.drone(sysid)
-    if len(encode(_offer_for(plan, sysid, plan_to_yaml(plan), 0))) <= MAX_PAYLOAD_BYTES:
-        return plan
-    drones = {k: (v if k == sysid else _trimmed(v)) for k, v in plan.drones.items()}
-    reduced = plan.model_copy(update={"drones": drones})
-    size = len(encode(_offer_for(reduced, sysid, plan_to_yaml(reduced), 0)))
-    if size > MAX_PAYLOAD_BYTES:
-        raise PlanError(
-            f"the plan offer for drone {sysid} is {size} bytes even without teammates' "
-            f"trajectories, over the wire's limit of {MAX_PAYLOAD_BYTES}"
-        )
-    logger.info("drone %d: plan offer reduced (teammates' trajectories cut), %d bytes", sysid, size)
-    return reduced
+def _fits(plan: Plan, sysid: int, text: str) -> PlanOffer | None:
+    """The offer carrying `text`, or None if its encoding would exceed the wire's limit."""
+    if len(text) > MAX_PAYLOAD_BYTES:
+        return None
+    offer = _offer_for(plan, sysid, text, 0)
+    return offer if len(encode(offer)) <= MAX_PAYLOAD_BYTES else None
+
+
+def make_offers(plan: Plan, sysids: Iterable[int] | None = None) -> dict[int, PlanOffer]:
+    """The `PlanOffer` of each drone (default: every drone of the plan). Its text is the whole
+    plan if that fits the wire's limit, else the plan with teammates' trajectories cut to their
+    first and last knots and their metrics dropped (a drone flies only its own trajectory; the
+    digest, `drone_digest`, is the same either way). PlanError if even that does not fit, or if
+    the plan has no entry for a drone."""
+    targets = sorted(plan.drones) if sysids is None else sorted(set(sysids))
+    for sysid in targets:
+        plan.drone(sysid)
+    # JSON is written fast and is smaller than the YAML: if it is over the limit, so is the YAML
+    whole = offer_yaml(plan) if len(plan.model_dump_json()) <= MAX_PAYLOAD_BYTES else None
+    offers: dict[int, PlanOffer] = {}
+    trimmed: dict[int, DronePlan] | None = None
+    for sysid in targets:
+        offer = None if whole is None else _fits(plan, sysid, whole)
+        if offer is None:
+            if trimmed is None:
+                trimmed = {k: _trimmed(v) for k, v in plan.drones.items()}
+            drones = {k: (plan.drones[k] if k == sysid else v) for k, v in trimmed.items()}
+            reduced = plan.model_copy(update={"drones": drones})
+            offer = _fits(reduced, sysid, offer_yaml(reduced))
+            if offer is None:
+                raise PlanError(
+                    f"the plan offer for drone {sysid} exceeds the wire's limit of "
+                    f"{MAX_PAYLOAD_BYTES} bytes even without teammates' trajectories"
+                )
+            logger.info("drone %d: plan offer reduced (teammates' trajectories cut), %d chars",
+                        sysid, len(offer.plan_text))
+        offers[sysid] = offer
+    return offers
 
 
 def make_offer(plan: Plan, sysid: int, seq: int = 0) -> PlanOffer:
-    """The `PlanOffer` for drone `sysid` (see `offer_plan` for what its text holds)."""
-    return _offer_for(plan, sysid, plan_to_yaml(offer_plan(plan, sysid)), seq)
+    """The `PlanOffer` for drone `sysid` (see `make_offers`)."""
+    return make_offers(plan, [sysid])[sysid].model_copy(update={"seq": seq})
 
 
 # ---------------------------------------------------------------------- bookkeeping (pure)
@@ -257,7 +307,7 @@ async def distribute(
         raise ValueError("timeout_s must be positive")
     targets = sorted(plan.drones) if sysids is None else sorted(set(sysids))
     keys = Keys(plan.mission_id)
-    offers = {s: make_offer(plan, s) for s in targets}  # PlanError before anything is sent
+    offers = make_offers(plan, targets)  # PlanError before anything is sent
     payloads = {s: encode(o) for s, o in offers.items()}
     tracker = DistributionTracker({s: o.digest for s, o in offers.items()}, resend_s)
     decoder = WireDecoder(keys)
@@ -394,8 +444,6 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--timeout and --resend must be positive")
     plan = load_plan(plan_file(args.plan_dir))
     sysids = parse_sysids(args.drones, plan)
-    for sysid in sysids:
-        offer_plan(plan, sysid)  # a plan too large to send fails here, before the bus opens
     config = bus_config_from(args)
 
     def show(delivery: Delivery) -> None:

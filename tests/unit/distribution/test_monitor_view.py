@@ -1,0 +1,77 @@
+"""The monitor's view and its rendering (pure)."""
+
+from __future__ import annotations
+
+from groundstation.monitor import SwarmView, render
+from swarmcore.wire import AlertKind, DroneState, Phase, TargetAlert
+
+
+def state(sender: int, x_m: float = 1.0, phase: Phase = Phase.PATROL, battery: float = 0.8,
+          target: str | None = None) -> DroneState:
+    return DroneState(sender=sender, t_s=0.0, x_m=x_m, y_m=2.0, z_m=20.0, yaw_rad=0.0,
+                      vx_m_s=0.0, vy_m_s=0.0, vz_m_s=0.0, phase=phase, battery_frac=battery,
+                      target_id=target)
+
+
+def alert(
+    sender: int, kind: AlertKind, target: str = "T001-0001", x_m: float = 26.4
+) -> TargetAlert:
+    return TargetAlert(sender=sender, t_s=0.0, kind=kind, target_id=target, x_m=x_m, y_m=72.3,
+                       confidence=0.9, detector=1)
+
+
+def rows(text: str) -> dict[str, list[str]]:
+    """Drone and target lines by their first cell."""
+    return {line.split()[0]: line.split() for line in text.splitlines()[2:] if line.strip()}
+
+
+def test_drones_with_phase_position_battery_and_link_age() -> None:
+    view = SwarmView()
+    view.on_liveliness(1, True)
+    view.on_state(state(1, x_m=12.34, battery=0.81), now_s=10.0)
+    view.on_state(state(2, phase=Phase.INSPECT, target="T001-0001"), now_s=9.0)
+    text = render(view, 10.5, "paper")
+    assert text.splitlines()[0].startswith("mission paper  drones 2 (ok 2)  targets 0")
+    r = rows(text)
+    assert r["1"] == ["1", "ok", "patrol", "12.3", "2.0", "20.0", "81%", "0.5", "0", "-"]
+    assert r["2"] == ["2", "ok", "inspect", "1.0", "2.0", "20.0", "80%", "1.5", "0", "T001-0001"]
+
+
+def test_link_states_stale_gone_wait() -> None:
+    view = SwarmView()
+    view.on_state(state(1), now_s=0.0)
+    view.on_state(state(2), now_s=0.0)
+    view.on_liveliness(2, True)
+    view.on_liveliness(2, False)
+    view.on_liveliness(3, True)  # a token, no state yet
+    r = rows(render(view, 5.0, "m", stale_after_s=2.0))
+    assert r["1"][1] == "stale" and r["1"][7] == "5.0"
+    assert r["2"][1] == "gone"
+    assert r["3"][1:3] == ["wait", "-"]
+    view.on_state(state(2), now_s=5.0)  # states again: it is back
+    assert rows(render(view, 5.1, "m"))["2"][1] == "ok"
+
+
+def test_targets_keep_their_furthest_status_and_reporters() -> None:
+    view = SwarmView()
+    view.on_alert(alert(1, AlertKind.SUSPECTED))
+    view.on_alert(alert(1, AlertKind.CONFIRMED, x_m=26.0))
+    view.on_alert(alert(2, AlertKind.SUSPECTED))  # late and lower: does not undo confirmed
+    view.on_alert(alert(3, AlertKind.DISMISSED, target="T003-0001", x_m=100.0))
+    text = render(view, 0.0, "m")
+    r = rows(text)
+    assert r["T001-0001"] == ["T001-0001", "confirmed", "26.0", "72.3", "1", "1,2"]
+    assert r["T003-0001"][1] == "dismissed"
+    assert r["1"][8] == "2" and r["2"][8] == "1"  # alerts each drone sent
+    assert "targets 2" in text.splitlines()[0]
+
+
+def test_identified_overrides_dismissed() -> None:
+    view = SwarmView()
+    view.on_alert(alert(1, AlertKind.DISMISSED))
+    view.on_alert(alert(2, AlertKind.IDENTIFIED))
+    assert view.targets["T001-0001"].status is AlertKind.IDENTIFIED
+
+
+def test_empty_view() -> None:
+    assert "(no drone seen yet)" in render(SwarmView(), 0.0, "m")
