@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import re
 import signal
 import socket
 import struct
@@ -215,10 +216,16 @@ def test_fuzz_random_and_mutated_frames(stubs, clients, unused_udp_port, unused_
     client.wait("HEARTBEAT", 2.0)
     assert client.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
     assert stub.stop() == 0
-    summary = stub.output().strip().splitlines()[-1]
-    assert "bad" in summary and "for another system" in summary
-    bad = int(summary.split(" bad ")[0].rsplit(",", 1)[1].strip().split()[0])
-    assert bad > 1000, summary
+    lines = stub.output().strip().splitlines()
+    summary = next(line for line in lines if "stopped: rx" in line)
+    match = re.search(r"(\d+) bad \(crc (\d+), signature \d+, garbage (\d+).* (\d+) for another",
+                      summary)
+    assert match is not None, summary
+    bad, crc, garbage, wrong_target = (int(g) for g in match.groups())
+    assert bad > 3000 and crc > 100 and garbage > 100 and wrong_target >= 1, summary
+    # counted, but logged at a sane rate: a handful of lines, not thousands
+    warnings = [line for line in lines if " WARNING " in line]
+    assert len(warnings) < 40, len(warnings)
 
 
 def test_tcpin_link(stubs, unused_tcp_port):
