@@ -12,6 +12,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -229,21 +230,19 @@ def test_fuzz_random_and_mutated_frames(stubs, clients, unused_udp_port, unused_
 
 
 def test_tcpin_link(stubs, unused_tcp_port):
-    stubs(["--link", f"tcpin:127.0.0.1:{unused_tcp_port}", "--speedup", "5"], truth=False)
+    """A stub serving TCP (as ArduPilot SITL does) is reached with pymavlink's tcp client."""
     from pymavlink import mavutil
 
+    stubs(["--link", f"tcpin:127.0.0.1:{unused_tcp_port}", "--speedup", "5"], truth=False)
     conn = None
-    for _ in range(100):  # the server may not listen yet: retry the connect, bounded
+    deadline = time.monotonic() + 10.0
+    while conn is None and time.monotonic() < deadline:  # until the server listens
         try:
             conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{unused_tcp_port}",
                                               source_system=255, retries=0)
-            break
         except OSError:
-            socket.socket().close()
-            import time
-
             time.sleep(0.05)
-    assert conn is not None
+    assert conn is not None, "the stub never listened"
     try:
         conn.mav.heartbeat_send(6, 8, 0, 0, 0, 3)
         hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
@@ -292,3 +291,25 @@ def test_bad_arguments_one_line_exit_2(argv, tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sim_vehicle_stub: error:"), result.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_udpin_link_answers_whoever_spoke(stubs, unused_udp_port):
+    """A stub on udpin is silent until a peer speaks, then streams to it."""
+    from pymavlink import mavutil
+
+    stubs(["--link", f"udpin:127.0.0.1:{unused_udp_port}", "--speedup", "5"], truth=False)
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{unused_udp_port}", source_system=255)
+    try:
+        hb = None
+        for _ in range(50):  # the stub may not be bound yet: speak again, bounded
+            conn.mav.heartbeat_send(6, 8, 0, 0, 0, 3)
+            hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if hb is not None:
+                break
+        assert hb is not None and hb.get_srcSystem() == 1
+        conn.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                   M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+        assert ack is not None and ack.result == 0
+    finally:
+        conn.close()

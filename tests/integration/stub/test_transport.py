@@ -250,3 +250,27 @@ def test_parse_signing_key() -> None:
         parse_signing_key("abcd")
     with pytest.raises(ConfigError, match="hex"):
         parse_signing_key("zz" * 32)
+
+
+async def test_tx_tap_and_signing_timestamps_increase(unused_udp_port: int) -> None:
+    taps: list[tuple[str, bytes, float]] = []
+    port = unused_udp_port
+    async with (
+        MavlinkTransport(parse_link(f"udpin:127.0.0.1:{port}"), system_id=255, component_id=190,
+                         signing=SigningConfig(key=KEY)) as server,
+        MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=1, component_id=1,
+                         signing=SigningConfig(key=KEY),
+                         tap=lambda d, b, t: taps.append((d, b, t))) as vehicle,
+    ):
+        for _ in range(20):
+            vehicle.send(heartbeat())
+        stamps = []
+        for _ in range(20):
+            rx = await recv_type(server, "HEARTBEAT")
+            buf = bytes(rx.msg.get_msgbuf())
+            stamps.append(int.from_bytes(buf[-12:-6], "little"))  # the 48-bit timestamp
+        assert stamps == sorted(stamps) and len(set(stamps)) == 20
+        assert all(0 < s < 1 << 48 for s in stamps)
+        sent = [b for d, b, _ in taps if d == "tx"]
+        assert len(sent) == 20 and all(b[0] == 0xFD for b in sent)
+        assert server.stats.bad_signature == 0 and server.stats.frames_rx == 20
