@@ -1,0 +1,172 @@
+"""start / abort / return reach a drone's comms; the monitor sees drones publish and vanish.
+Real zenoh sessions on loopback; the ground-station commands also as real processes."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import sys
+import time
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+
+import pytest
+
+from companion.comms import DroneComms
+from groundstation.monitor import SwarmView, render, watch
+from groundstation.operate import command_message, send_command
+from swarmcore.bus import Bus, BusConfig
+from swarmcore.clock import ScaledClock
+from swarmcore.plan import save_plan
+from swarmcore.wire import CommandKind, DroneState, Keys, MissionCommand, MissionStart, Phase
+from tests.integration.distribution.helpers import ROOT, ep, wait_until
+from tests.unit.distribution.plans import make_plan
+
+pytestmark = pytest.mark.integration
+MISSION = "optest"
+KEYS = Keys(MISSION)
+
+
+async def groundstation(*args: str, timeout_s: float = 30.0) -> tuple[int, str, str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "groundstation.cli", *args,
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE, env=env, cwd=ROOT)
+    out, err = await asyncio.wait_for(proc.communicate(), timeout_s)
+    assert proc.returncode is not None
+    return proc.returncode, out.decode(), err.decode()
+
+
+def collector(
+    comms: DroneComms, into: list[MissionStart | MissionCommand]
+) -> Callable[[], bool]:
+    """A predicate that moves the drone's received commands into `into`: True once any came."""
+
+    def collect() -> bool:
+        into.extend(comms.drain_commands())
+        return bool(into)
+
+    return collect
+
+
+@contextlib.asynccontextmanager
+async def drone(sysid: int, port: int, x_m: float = 0.0) -> AsyncIterator[DroneComms]:
+    """A drone's comms on its own session: its token, its state at 20 Hz, its inbox."""
+    clock = ScaledClock()
+    async with Bus.open(BusConfig(listen=[ep(port)])) as bus:
+        comms = DroneComms(bus, KEYS, sysid, clock, state_rate_hz=20.0)
+        state = DroneState(sender=sysid, t_s=0.0, x_m=x_m, y_m=5.0, z_m=20.0, yaw_rad=0.0,
+                           vx_m_s=0.0, vy_m_s=0.0, vz_m_s=0.0, phase=Phase.PATROL,
+                           battery_frac=0.75)
+        tasks = [asyncio.create_task(comms.run()),
+                 asyncio.create_task(comms.run_state_publisher(lambda: state))]
+        try:
+            yield comms
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+
+async def test_start_from_the_cli_reaches_a_drone_with_one_start_time(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    port = unused_tcp_port_factory()
+    received: list[MissionStart | MissionCommand] = []
+    async with drone(1, port) as comms:
+        before = time.time()
+        rc, out, err = await groundstation(
+            "start", "--mission", MISSION, "--connect", ep(port), "--in", "30",
+            "--repeat", "4", "--interval", "0.1")
+        assert rc == 0, err
+        assert "drones seen: [1]" in out
+        await wait_until(collector(comms, received), 5, "the start command")
+        await asyncio.sleep(0.3)  # let the remaining repeats in (they are counted, not needed)
+        collector(comms, received)()
+    starts = [c for c in received if isinstance(c, MissionStart)]
+    assert 1 <= len(starts) <= 4 and len(starts) == len(received)
+    assert len({s.start_unix_s for s in starts}) == 1  # repeats carry the same time
+    assert before + 30 <= starts[0].start_unix_s <= time.time() + 30
+
+
+async def test_abort_to_one_drone_and_return_to_all_reach_their_drones(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    ports = [unused_tcp_port_factory(), unused_tcp_port_factory()]
+    config = BusConfig(listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports])
+    async with drone(1, ports[0]) as one, drone(2, ports[1]) as two, Bus.open(config) as bus:
+        report = await send_command(bus, KEYS, command_message(CommandKind.ABORT, "test"),
+                                    drones=[2], expect=[2], repeat=3, interval_s=0.05)
+        assert 2 in report.seen and report.puts == 3
+        got: list[MissionStart | MissionCommand] = []
+        await wait_until(collector(two, got), 5, "the abort on drone 2's key")
+        assert {(c.kind, c.reason) for c in got if isinstance(c, MissionCommand)} == {
+            (CommandKind.ABORT, "test")}
+        await send_command(bus, KEYS, command_message(CommandKind.RETURN), expect=[1, 2],
+                           repeat=3, interval_s=0.05)
+        firsts: list[MissionStart | MissionCommand] = []
+        seconds: list[MissionStart | MissionCommand] = []
+
+        got_one, got_two = collector(one, firsts), collector(two, seconds)
+        await wait_until(lambda: got_one() & got_two(), 5, "the return on the broadcast key")
+        assert not [c for c in firsts if isinstance(c, MissionCommand)
+                    and c.kind is CommandKind.ABORT]  # drone 1 never got drone 2's abort
+    for commands in (firsts, seconds):
+        assert {c.kind for c in commands if isinstance(c, MissionCommand)} >= {CommandKind.RETURN}
+
+
+async def test_return_from_the_cli_says_which_planned_drones_were_not_seen(
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    plan = make_plan(2, mission=MISSION)
+    save_plan(plan, tmp_path / "plan.yaml")
+    port = unused_tcp_port_factory()
+    async with drone(1, port) as comms:
+        rc, out, err = await groundstation(
+            "return", str(tmp_path), "--connect", ep(port), "--wait", "1.5", "--repeat", "2")
+        await wait_until(lambda: bool(comms.drain_commands()), 5, "the return command")
+    assert rc == 1
+    assert "drones seen: [1]" in out
+    assert err.strip() == "return: not seen on the bus: [2] (sent anyway)"
+
+
+async def test_monitor_once_shows_two_drones_then_one_vanishing(
+    unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    ports = [unused_tcp_port_factory(), unused_tcp_port_factory()]
+    async with drone(1, ports[0], x_m=11.0), drone(2, ports[1], x_m=22.0):
+        rc, out, err = await groundstation(
+            "monitor", "--mission", MISSION, "--once", "--duration", "2",
+            *[a for p in ports for a in ("--connect", ep(p))])
+        assert rc == 0, err
+        lines = out.strip().splitlines()
+        assert lines[0].startswith(f"mission {MISSION}  drones 2 (ok 2)  targets 0")
+        rows = {line.split()[0]: line.split() for line in lines[2:]}
+        assert rows["1"][:7] == ["1", "ok", "patrol", "11.0", "5.0", "20.0", "75%"]
+        assert rows["2"][:4] == ["2", "ok", "patrol", "22.0"]
+        assert float(rows["1"][7]) < 1.0  # link age: states arrive at 20 Hz
+
+    # in-process, one drone going away while watched
+    frames: list[str] = []
+    view = SwarmView()
+    config = BusConfig(listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports])
+    async with drone(1, ports[0]), Bus.open(config) as bus:
+        t0 = time.monotonic()
+        watcher = asyncio.create_task(watch(
+            bus, KEYS, duration_s=None, interval_s=0.1, view=view,
+            on_frame=lambda v, now: frames.append(render(v, now, MISSION))))
+        async with drone(2, ports[1]):
+            await wait_until(lambda: {1, 2} <= {s for s, d in view.drones.items()
+                                                if d.link(time.monotonic(), 2.0) == "ok"},
+                             10, "both drones ok")
+        await wait_until(lambda: view.drones[2].alive is False, 5, "drone 2 gone")
+        vanished_after_s = time.monotonic() - t0
+        await asyncio.sleep(0.25)
+        watcher.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await watcher
+    last = {line.split()[0]: line.split() for line in frames[-1].splitlines()[2:]}
+    assert last["1"][1] == "ok" and last["2"][1] == "gone"
+    assert "drones 2 (ok 1)" in frames[-1].splitlines()[0]
+    assert vanished_after_s < 10
