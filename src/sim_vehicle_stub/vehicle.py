@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import random
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -191,6 +192,7 @@ class VehicleCore:
             msg_id: 1.0 / hz for msg_id, hz in self.personality.default_rates_hz.items()
         }
         self._next_due_s: dict[int, float] = dict.fromkeys(self._intervals_s, now_s)
+        # keyed on wall time, so the logs stay sparse at any speed-up
         self._badlog = RateLimitedLog(_log, period_s=5.0)
         self._handlers: dict[str, Callable[[MAVLinkMessage, float], list[MAVLinkMessage]]] = {
             "HEARTBEAT": self._on_heartbeat,
@@ -276,7 +278,7 @@ class VehicleCore:
         if target_system is not None and target_system not in (0, self.sysid):
             self.counters.wrong_target += 1
             self._badlog.warning(
-                "target", now_s, "ignored %s for system %s (I am %s)", msg.get_type(),
+                "target", time.monotonic(), "ignored %s for system %s (I am %s)", msg.get_type(),
                 target_system, self.sysid,
             )
             return []
@@ -295,7 +297,7 @@ class VehicleCore:
         except Exception as exc:
             self.counters.handler_errors += 1
             self._badlog.warning(
-                "handler", now_s, "handler for %s raised %r", msg.get_type(), exc
+                "handler", time.monotonic(), "handler for %s raised %r", msg.get_type(), exc
             )
             _log.debug("handler raised", exc_info=True)
             return []
@@ -607,7 +609,7 @@ class VehicleCore:
         parsed = self._parse_setpoint(msg)
         if isinstance(parsed, str):
             self.counters.setpoints_refused += 1
-            self._badlog.warning("setpoint", now_s, "refused setpoint: %s", parsed)
+            self._badlog.warning("setpoint", time.monotonic(), "refused setpoint: %s", parsed)
             return []
         self.setpoint_times.append(now_s)
         if self.mode.behaviour is not Behaviour.EXTERNAL or not self.armed:
@@ -691,7 +693,7 @@ class VehicleCore:
     def _on_param_set(self, msg: MAVLinkMessage, now_s: float) -> list[MAVLinkMessage]:
         name = self.params.lookup(msg.param_id, -1)
         if name is None:
-            self._badlog.warning("param", now_s, "PARAM_SET of unknown %r", msg.param_id)
+            self._badlog.warning("param", time.monotonic(), "PARAM_SET of unknown %r", msg.param_id)
             return []
         if name != "SYSID_THISMAV":
             value = self.params.decode(name, float(msg.param_value), int(msg.param_type))
@@ -1152,7 +1154,7 @@ class VehicleCore:
         }
 
 
-_UNIX_EPOCH_AT_BOOT_S = __import__("time").time()
+_UNIX_EPOCH_AT_BOOT_S = time.time()  # SYSTEM_TIME: this plus the simulated time
 
 
 def _same_params(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
