@@ -98,9 +98,7 @@ def keep_in_area(plan: Plan) -> PolygonArea:
 
 def geofence_for(plan: Plan, sysid: int, keep_in: PolygonArea) -> Geofence:
     entry = plan.drone(sysid)
-    no_fly = tuple(
-        PolygonArea.from_shapely(Polygon(poly.exterior)) for poly in entry.no_fly
-    )
+    no_fly = tuple(PolygonArea.from_shapely(Polygon(poly.exterior)) for poly in entry.no_fly)
     low_m, high_m = entry.altitude_band_m
     return Geofence(keep_in=keep_in, no_fly=no_fly, z_min_m=low_m, z_max_m=high_m)
 
@@ -113,8 +111,11 @@ def mission_config(config: AgentConfig, plan: Plan, keep_in: PolygonArea) -> Mis
         raise ConfigError(f"unknown mission parameter(s) {unknown}; known: {sorted(known)}")
     try:
         return MissionConfig.from_plan(
-            plan.parameters, config.sysid, keep_in=keep_in,
-            wait_for_start=config.wait_for_start, **config.mission,
+            plan.parameters,
+            config.sysid,
+            keep_in=keep_in,
+            wait_for_start=config.wait_for_start,
+            **config.mission,
         )
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad mission parameter: {exc}") from None
@@ -126,6 +127,7 @@ class AgentCounters:
     late_ticks: int = 0
     setpoints: int = 0
     request_failures: int = 0
+    control_retakes: int = 0
     detections: int = 0
     alerts_out: int = 0
     alerts_in: int = 0
@@ -157,6 +159,10 @@ class Agent:
         self.granted = False  # the autopilot is in OFFBOARD / GUIDED under our setpoints
         self._requests: asyncio.Queue[VehicleRequest] = asyncio.Queue(maxsize=8)
         self._busy: set[VehicleRequest] = set()
+        self._retakes_s: list[float] = []
+        self._next_retake_s = -math.inf
+        self.ever_granted = False  # the mission has had the vehicle under its setpoints
+        self.overridden = False  # a pilot (or another system) took the vehicle: never fought
         self._last_frame_s = -math.inf
         self._pending_detections: tuple[Detection, ...] | None = None
         self.log = FlightLog(config.log_dir / f"drone{self.sysid}.jsonl")
@@ -176,8 +182,11 @@ class Agent:
     async def run(self) -> str:
         """Fly the mission; returns why it ended ("landed", or a failure's text)."""
         self.log.write(
-            "start", sysid=self.sysid, mission_id=self.plan.mission_id,
-            origin=self.plan.origin.model_dump(), digest=drone_digest(self.plan, self.sysid),
+            "start",
+            sysid=self.sysid,
+            mission_id=self.plan.mission_id,
+            origin=self.plan.origin.model_dump(),
+            digest=drone_digest(self.plan, self.sysid),
             config=self.config.model_dump(mode="json"),
         )
         reason = "stopped"
@@ -186,14 +195,22 @@ class Agent:
                 await stack.enter_async_context(self.vehicle)
                 bus = await stack.enter_async_context(Bus.open(self.config.bus))
                 self.comms = DroneComms(
-                    bus, Keys(self.plan.mission_id), self.sysid, self.vehicle.clock,
+                    bus,
+                    Keys(self.plan.mission_id),
+                    self.sysid,
+                    self.vehicle.clock,
                     stale_after_s=self.config.peer_stale_after_s,
                     state_rate_hz=self.config.state_rate_hz,
                 )
                 reason = await self._run_tasks(self.comms)
         finally:
-            self.log.write("end", t_s=self.vehicle.clock.now_s(), reason=reason,
-                           counters=self.counters.__dict__, comms_drops=self._drops())
+            self.log.write(
+                "end",
+                t_s=self.vehicle.clock.now_s(),
+                reason=reason,
+                counters=self.counters.__dict__,
+                comms_drops=self._drops(),
+            )
             self.log.close()
         return reason
 
@@ -238,11 +255,19 @@ class Agent:
         vstate = self.vehicle.state()
         own = None
         if vstate.position_valid:
-            own = OwnState(vstate.x_m, vstate.y_m, vstate.z_m, vstate.yaw_rad,
-                           vstate.vx_m_s, vstate.vy_m_s, vstate.vz_m_s)
+            own = OwnState(
+                vstate.x_m,
+                vstate.y_m,
+                vstate.z_m,
+                vstate.yaw_rad,
+                vstate.vx_m_s,
+                vstate.vy_m_s,
+                vstate.vz_m_s,
+            )
         peers = comms.peers()
         lost = tuple(
-            e.drone_id for e in comms.drain_peer_events()
+            e.drone_id
+            for e in comms.drain_peer_events()
             if e.kind in (PeerEventKind.VANISHED, PeerEventKind.STALE)
         )
         alerts = tuple(comms.drain_alerts())
@@ -269,9 +294,16 @@ class Agent:
         self.output = output
         if output.phase is not previous_phase:
             self.counters.phases.append(output.phase.value)
-            self.log.write("event", t_s=t_s, what="phase_change", detail=output.phase.value,
-                           previous=previous_phase.value, reason=self.state.reason)
+            self.log.write(
+                "event",
+                t_s=t_s,
+                what="phase_change",
+                detail=output.phase.value,
+                previous=previous_phase.value,
+                reason=self.state.reason,
+            )
         self._act(t_s, output.actions, comms)
+        self._watch_control(t_s, vstate.mode, vstate.in_air, output)
 
         control: ControlOutput | None = None
         sent: SetpointCommand | None = None
@@ -281,19 +313,19 @@ class Agent:
                 for p in peers.values()
             )
             control = self.controller.step(
-                Snapshot(t_s, self.sysid, own, output.objective, neighbours, self.fence,
-                         self.limits)
+                Snapshot(
+                    t_s, self.sysid, own, output.objective, neighbours, self.fence, self.limits
+                )
             )
             c = control.command
-            sent = self.vehicle.submit(
-                SetpointCommand(c.vx_m_s, c.vy_m_s, c.vz_m_s, c.omega_rad_s)
-            )
+            sent = self.vehicle.submit(SetpointCommand(c.vx_m_s, c.vy_m_s, c.vz_m_s, c.omega_rad_s))
             self.counters.setpoints += 1
 
         pointing = self._camera(own, output)
         self._pending_detections = self._look(t_s, own, pointing)
-        self._log_tick(t_s, own, vstate.battery_remaining_frac, output, control, sent, peers,
-                       pointing)
+        self._log_tick(
+            t_s, own, vstate.battery_remaining_frac, output, control, sent, peers, pointing
+        )
 
     def _camera(self, own: OwnState | None, output: MissionOutput) -> CameraPointing | None:
         if own is None:
@@ -301,11 +333,13 @@ class Agent:
         position = (own.x_m, own.y_m, own.z_m)
         if output.camera_target is not None:
             return pointing_at(position, output.camera_target)
-        return pointing_along_travel(self.mission_config.camera, own.yaw_rad, own.vx_m_s,
-                                     own.vy_m_s)
+        return pointing_along_travel(
+            self.mission_config.camera, own.yaw_rad, own.vx_m_s, own.vy_m_s
+        )
 
-    def _look(self, t_s: float, own: OwnState | None,
-              pointing: CameraPointing | None) -> tuple[Detection, ...] | None:
+    def _look(
+        self, t_s: float, own: OwnState | None, pointing: CameraPointing | None
+    ) -> tuple[Detection, ...] | None:
         """A camera frame at the detector's frame rate (None between frames), airborne only."""
         period_s = 1.0 / self.mission_config.frame_rate_hz
         if own is None or pointing is None or t_s - self._last_frame_s < period_s * 0.999:
@@ -313,8 +347,7 @@ class Agent:
         if self.state.phase not in (Phase.PATROL, Phase.INSPECT, Phase.IDENTIFY):
             return None
         self._last_frame_s = t_s
-        frame = CameraFrame(t_s, (own.x_m, own.y_m, own.z_m), pointing,
-                            self.mission_config.camera)
+        frame = CameraFrame(t_s, (own.x_m, own.y_m, own.z_m), pointing, self.mission_config.camera)
         try:
             found = tuple(self.detector.detect(frame))
         except Exception:  # a detector bug must not stop the control loop
@@ -331,8 +364,9 @@ class Agent:
                     self.counters.alerts_out += 1
                 except SwarmError as exc:
                     logger.warning("alert not published: %s", exc)
-                self.log.write("event", t_s=t_s, what="alert_out",
-                               detail=action.alert.model_dump(mode="json"))
+                self.log.write(
+                    "event", t_s=t_s, what="alert_out", detail=action.alert.model_dump(mode="json")
+                )
             elif isinstance(action, RequestVehicle):
                 self._request(action.request)
             elif isinstance(action, LogEvent):
@@ -340,6 +374,53 @@ class Agent:
                 self.log.write("event", t_s=t_s, what=action.kind, detail=action.detail)
 
     # ------------------------------------------------------------------ vehicle requests
+    def _watch_control(
+        self, t_s: float, mode: FlightMode, in_air: bool, output: MissionOutput
+    ) -> None:
+        """Keeps the vehicle under our setpoints while the mission flies it.
+
+        Leaving OFFBOARD / GUIDED for the autopilot's own failsafe hold (a gap in our setpoint
+        stream) is taken back, at most `max_control_retakes` tries in any
+        `control_retake_window_s`, a few seconds apart; any other mode (a pilot's, RTL, LAND)
+        is a takeover that is never fought.
+        """
+        if VehicleRequest.TAKE_CONTROL in self._busy:
+            return
+        if self.granted and mode is not FlightMode.OFFBOARD:
+            self.granted = False
+            self.overridden = mode is not FlightMode.HOLD
+            logger.warning(
+                "vehicle left offboard control (mode %s)%s",
+                mode.value,
+                ": a takeover, not fought" if self.overridden else "",
+            )
+            self.log.write(
+                "event",
+                t_s=t_s,
+                what="control_lost",
+                detail=mode.value,
+                takeover=self.overridden,
+            )
+        wanted = (
+            self.ever_granted
+            and not self.granted
+            and not self.overridden
+            and in_air
+            and output.objective is not None
+            and t_s >= self._next_retake_s
+        )
+        if not wanted:
+            return
+        window_s = self.config.control_retake_window_s
+        self._retakes_s = [s for s in self._retakes_s if t_s - s < window_s]
+        if len(self._retakes_s) >= self.config.max_control_retakes:
+            return
+        self._retakes_s.append(t_s)
+        self._next_retake_s = t_s + 3.0
+        self.counters.control_retakes += 1
+        self.log.write("event", t_s=t_s, what="control_retake", detail=mode.value)
+        self._request(VehicleRequest.TAKE_CONTROL)
+
     def _request(self, request: VehicleRequest) -> None:
         if request in self._busy:
             return
@@ -364,13 +445,21 @@ class Agent:
                 elif request is VehicleRequest.LAND:
                     self.granted = False
                     await self.vehicle.land()
-                self.log.write("event", t_s=self.vehicle.clock.now_s(), what="vehicle",
-                               detail=f"{request.value}: done")
+                self.log.write(
+                    "event",
+                    t_s=self.vehicle.clock.now_s(),
+                    what="vehicle",
+                    detail=f"{request.value}: done",
+                )
             except SwarmError as exc:
                 self.counters.request_failures += 1
                 logger.warning("%s failed: %s", request.value, exc)
-                self.log.write("event", t_s=self.vehicle.clock.now_s(), what="vehicle",
-                               detail=f"{request.value}: failed: {exc}")
+                self.log.write(
+                    "event",
+                    t_s=self.vehicle.clock.now_s(),
+                    what="vehicle",
+                    detail=f"{request.value}: failed: {exc}",
+                )
             finally:
                 self._busy.discard(request)
 
@@ -387,12 +476,11 @@ class Agent:
             altitude_m = self.config.takeoff_altitude_m or self.plan.parameters.altitude_m
             await vehicle.takeoff(altitude_m)
             await vehicle.wait_altitude(min(2.0, altitude_m * 0.5), timeout_s=60.0)
-            self.granted = True
-            return
-        await vehicle.start_offboard()  # neutral stream first, then OFFBOARD / GUIDED
-        if not vehicle.state().armed:
-            await vehicle.arm()
-        self.granted = True
+        else:
+            await vehicle.start_offboard()  # neutral stream first, then OFFBOARD / GUIDED
+            if not vehicle.state().armed:
+                await vehicle.arm()
+        self.granted = self.ever_granted = True
 
     async def _finish_landed(self) -> None:
         self.granted = False
@@ -408,33 +496,52 @@ class Agent:
         output = self.output
         battery = vstate.battery_remaining_frac
         return DroneState(
-            sender=self.sysid, t_s=0.0,
-            x_m=vstate.x_m, y_m=vstate.y_m, z_m=vstate.z_m, yaw_rad=vstate.yaw_rad,
-            vx_m_s=vstate.vx_m_s, vy_m_s=vstate.vy_m_s, vz_m_s=vstate.vz_m_s,
+            sender=self.sysid,
+            t_s=0.0,
+            x_m=vstate.x_m,
+            y_m=vstate.y_m,
+            z_m=vstate.z_m,
+            yaw_rad=vstate.yaw_rad,
+            vx_m_s=vstate.vx_m_s,
+            vy_m_s=vstate.vy_m_s,
+            vz_m_s=vstate.vz_m_s,
             phase=self.state.phase,
             battery_frac=1.0 if battery is None else min(1.0, max(0.0, battery)),
             target_id=output.target_id if output is not None else None,
         )
 
-    def _log_tick(self, t_s: float, own: OwnState | None, battery: float | None,
-                  output: MissionOutput, control: ControlOutput | None,
-                  sent: SetpointCommand | None, peers: dict[int, DroneState],
-                  pointing: CameraPointing | None) -> None:
+    def _log_tick(
+        self,
+        t_s: float,
+        own: OwnState | None,
+        battery: float | None,
+        output: MissionOutput,
+        control: ControlOutput | None,
+        sent: SetpointCommand | None,
+        peers: dict[int, DroneState],
+        pointing: CameraPointing | None,
+    ) -> None:
         tasks = None
         mode = output.objective.mode.name if output.objective is not None else None
         if control is not None:
             tasks = [[t.name, list(t.error)] for t in control.diagnostics.tasks]
         self.log.write(
-            "tick", t_s=t_s, phase=output.phase.value, patrol_t_s=output.patrol_time_s,
+            "tick",
+            t_s=t_s,
+            phase=output.phase.value,
+            patrol_t_s=output.patrol_time_s,
             pose=None if own is None else [own.x_m, own.y_m, own.z_m, own.yaw_rad],
             vel=None if own is None else [own.vx_m_s, own.vy_m_s, own.vz_m_s],
-            command=None if sent is None else [sent.vx_m_s, sent.vy_m_s, sent.vz_m_s,
-                                               sent.omega_rad_s],
-            mode=mode, tasks=tasks, target=output.target_id,
+            command=None
+            if sent is None
+            else [sent.vx_m_s, sent.vy_m_s, sent.vz_m_s, sent.omega_rad_s],
+            mode=mode,
+            tasks=tasks,
+            target=output.target_id,
             neighbours=[[p.sender, p.x_m, p.y_m, p.z_m] for p in peers.values()],
             camera=None if pointing is None else [pointing.yaw_rad, pointing.pitch_rad],
-            detections=None if self._pending_detections is None else [
-                [d.x_m, d.y_m, d.confidence] for d in self._pending_detections
-            ],
+            detections=None
+            if self._pending_detections is None
+            else [[d.x_m, d.y_m, d.confidence] for d in self._pending_detections],
             battery=battery,
         )

@@ -58,6 +58,14 @@ class AgentConfig(BaseModel):
     takeoff_altitude_m: float | None = Field(
         default=None, gt=0.0, description="takeoff altitude; default: the plan's altitude"
     )
+    max_control_retakes: int = Field(
+        default=3,
+        ge=0,
+        description="times (per control_retake_window_s) the agent takes back OFFBOARD/GUIDED "
+        "after the autopilot's own failsafe hold (a gap in the setpoint stream); a pilot's "
+        "mode change is never fought",
+    )
+    control_retake_window_s: float = Field(default=60.0, gt=0.0)
     detector_seed: int | None = Field(default=None, description="simulated detector seed")
     exit_when_landed: bool = Field(default=True, description="stop the agent after landing")
     bus: BusConfig = Field(default_factory=BusConfig)

@@ -86,7 +86,7 @@ class SimulationSpec:
     false_positive_rate: float = 0.0
     recruit_distance_m: float = 1000.0
     autopilot: str = "px4"  # px4, ardupilot or mixed (odd drones PX4, even ArduPilot)
-    speedup: float = 10.0
+    speedup: float = 5.0
     faults: list[Fault] = field(default_factory=list)
     timeout_s: float = 900.0  # wall seconds
     seed: int = 1
@@ -410,7 +410,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     p.add_argument("--recruit-distance", type=float, default=1000.0, help="metres")
     p.add_argument("--autopilot", choices=("px4", "ardupilot", "mixed"), default="px4")
-    p.add_argument("--speedup", type=float, default=10.0, help="simulated / wall time")
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=5.0,
+        help="simulated / wall time (default 5; PX4's 1 s setpoint-loss window is then "
+        "0.2 s of wall time, which a loaded machine may miss)",
+    )
     p.add_argument(
         "--fault",
         action="append",
@@ -421,8 +427,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument("--timeout", type=float, default=900.0, help="wall seconds at most")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--identify-hold", type=float, help="seconds the ring must hold the view")
-    p.add_argument("--topology", choices=("mesh", "router"), default="mesh",
-                   help="zenoh: companions in a full mesh, or all through this process as router")
+    p.add_argument(
+        "--topology",
+        choices=("mesh", "router"),
+        default="mesh",
+        help="zenoh: companions in a full mesh, or all through this process as router",
+    )
     p.set_defaults(func=run)
 
 
