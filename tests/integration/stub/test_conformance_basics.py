@@ -164,6 +164,13 @@ def test_px4_takeoff_land_rtl_and_command_int(stubs, clients, unused_udp_port):
     client.wait_mode(PX4_LOITER, timeout_s=5.0)  # takeoff complete -> hold
     lpn = client.local_position()
     assert lpn.z == pytest.approx(-5.0, abs=0.35)
+    # disarming in the air is refused unless forced
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_DENIED
+    client.wait_armed(True)
+    assert client.command(M.MAV_CMD_GET_HOME_POSITION) == 0
+    assert client.wait("HOME_POSITION").altitude == 100_000
+    assert client.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == 0
+    client.wait("AUTOPILOT_VERSION")
     assert client.command_int(M.MAV_CMD_NAV_LAND) == 0
     client.wait_mode(PX4_LAND)
     client.wait("EXTENDED_SYS_STATE", 10.0,
