@@ -45,12 +45,12 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
             key=options.signing_key, require_signed=True,
             allow_unsigned=core.personality.unsigned_allowed,
         )
-    truth = TruthLog(options.truth_log) if options.truth_log is not None else None
     transport = MavlinkTransport(
         options.link, system_id=config.system_id, component_id=config.component_id,
         signing=signing,
     )
-    await transport.open()
+    await transport.open()  # before the truth log: a link that fails leaves no file behind
+    truth = TruthLog(options.truth_log) if options.truth_log is not None else None
     _log.info(
         "sysid %d %s on %s (local %s), home %s, speed-up %g%s", config.system_id,
         config.autopilot, options.link, transport.local_address, config.home, options.speedup,

@@ -313,3 +313,18 @@ def test_udpin_link_answers_whoever_spoke(stubs, unused_udp_port):
         assert ack is not None and ack.result == 0
     finally:
         conn.close()
+
+
+def test_link_in_use_one_line_exit_1_and_no_truth_log(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        result = subprocess.run(
+            [sys.executable, "-m", "sim_vehicle_stub", "--link", f"udpin:127.0.0.1:{port}",
+             "--truth-log", str(tmp_path / "truth.jsonl")],
+            capture_output=True, text=True, timeout=20,
+        )
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot open" in lines[0], result.stderr
+    assert list(tmp_path.iterdir()) == []
