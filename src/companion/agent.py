@@ -242,6 +242,15 @@ class Agent:
             if self.state.phase is Phase.LANDED and self.config.exit_when_landed:
                 await self._finish_landed()
                 return "landed"
+            if (
+                self.state.phase is Phase.LINK_LOST
+                and now_s - self.state.since_s > self.config.link_lost_exit_s
+            ):
+                logger.error(
+                    "no vehicle link for %.0f s: giving up (the autopilot's failsafe has it)",
+                    now_s - self.state.since_s,
+                )
+                return "vehicle link lost"
             next_s += period_s
             now_s = clock.now_s()
             if next_s < now_s:

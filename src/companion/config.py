@@ -66,6 +66,11 @@ class AgentConfig(BaseModel):
         "mode change is never fought",
     )
     control_retake_window_s: float = Field(default=60.0, gt=0.0)
+    link_lost_exit_s: float = Field(
+        default=120.0,
+        gt=0.0,
+        description="the agent ends after this long without its vehicle (link lost)",
+    )
     detector_seed: int | None = Field(default=None, description="simulated detector seed")
     exit_when_landed: bool = Field(default=True, description="stop the agent after landing")
     bus: BusConfig = Field(default_factory=BusConfig)

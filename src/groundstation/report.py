@@ -188,11 +188,15 @@ def _min_over(
     return min(values) if values else None
 
 
-def coverage_fraction(logs: RunLogs) -> float:
-    """Share of the area inside the camera footprint along the flown patrols (nadir-equivalent
-    square footprint 2 h tan(fov/2), turned with the camera's yaw, sampled every 0.5 s)."""
+def coverage(logs: RunLogs) -> tuple[float, dict[str, float]]:
+    """Share of the area, and of each drone's region, inside the camera footprint along the
+    flown paths (a nadir-equivalent square 2 h tan(fov/2), turned with the camera's yaw,
+    sampled every 0.5 s of mission time, Phases 1-3, whichever drone saw it)."""
     params = logs.plan.parameters
-    area = unary_union([p.as_shapely() for d in logs.plan.drones.values() for p in d.region])
+    regions = {
+        str(s): unary_union([p.as_shapely() for p in d.region]) for s, d in logs.plan.drones.items()
+    }
+    area = unary_union(list(regions.values()))
     half_fov = math.radians(params.camera_fov_deg) / 2.0
     shapes: list[Polygon] = []
     for track in logs.tracks.values():
@@ -210,8 +214,10 @@ def coverage_fraction(logs: RunLogs) -> float:
             yaw = (tick.get("camera") or [pose[3]])[0]
             shapes.append(affinity.rotate(square, yaw, origin=(pose[0], pose[1]), use_radians=True))
     if not shapes or area.area <= 0:
-        return 0.0
-    return float(unary_union(shapes).intersection(area).area / area.area)
+        return 0.0, dict.fromkeys(regions, 0.0)
+    seen = unary_union(shapes)
+    per_region = {s: float(seen.intersection(r).area / r.area) for s, r in regions.items()}
+    return float(seen.intersection(area).area / area.area), per_region
 
 
 def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
@@ -470,6 +476,7 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
     whole = _min_over(grid, distances)
     phase3 = _min_over(grid, distances, window) if window else None
     targets = target_reports(logs)
+    covered, covered_by_region = coverage(logs)
     faults = info.get("faults", [])
     killed = {f.get("drone") for f in faults if str(f.get("kind", "")).startswith("kill")}
     finals = final_states(logs)
@@ -499,7 +506,16 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         "separation_bound_m": round(bound, 3),
         "sigma_ca_m": logs.plan.parameters.sigma_ca_m,
         "phase3_window_s": None if window is None else [round(window[0], 2), round(window[1], 2)],
-        "coverage_fraction": round(coverage_fraction(logs), 4),
+        "coverage_fraction": round(covered, 4),
+        "coverage_by_region": {s: round(f, 4) for s, f in covered_by_region.items()},
+        "uncovered_area_m2": round(
+            sum(
+                (1.0 - covered_by_region[str(s)])
+                * unary_union([p.as_shapely() for p in d.region]).area
+                for s, d in logs.plan.drones.items()
+            ),
+            1,
+        ),
         "mission_time_s": round(logs.mission_end_s(), 2),
         "speedup": logs.speedup,
         "final_states": finals,
@@ -530,7 +546,11 @@ def summary_text(summary: dict[str, Any]) -> str:
         f"min pair distance: {d['whole_mission']} m (whole), {d['phase3']} m (Phase 3);"
         f" sigma_CA {summary['sigma_ca_m']} m, bound {summary['separation_bound_m']} m"
     )
-    lines.append(f"coverage: {100 * summary['coverage_fraction']:.1f} % of the area")
+    lines.append(
+        f"coverage: {100 * summary['coverage_fraction']:.1f} % of the area; by region: "
+        + ", ".join(f"{s}: {100 * f:.1f} %" for s, f in summary["coverage_by_region"].items())
+        + f"; uncovered {summary['uncovered_area_m2']:.0f} m^2"
+    )
     for sysid, s in summary["final_states"].items():
         lines.append(f"drone {sysid}: {s}")
     for f in summary["faults"]:

@@ -24,6 +24,7 @@ import logging
 import math
 import random
 import shutil
+import signal
 import socket
 import sys
 import time
@@ -47,9 +48,15 @@ PAPER_TARGET_M = (26.4166, 72.2725)
 REGION_W_M, REGION_H_M = 200.0, 100.0
 
 
+FAULT_KINDS = ("kill-companion", "kill-stub", "stall-companion", "garbage")
+STALL_WALL_S = 1.5
+
+
 @dataclass(frozen=True)
 class Fault:
-    """`kind:drone@t_s` (kill-companion, kill-stub) or `garbage@t_s` (malformed zenoh burst)."""
+    """`kind:drone@t_s`: kill-companion, kill-stub, stall-companion (SIGSTOP for `stall_s` of
+    wall time, then SIGCONT: the controller's output goes stale); or `garbage@t_s` (a burst of
+    malformed zenoh messages)."""
 
     kind: str
     at_s: float
@@ -64,9 +71,10 @@ class Fault:
             drone_id = int(drone) if drone else None
         except ValueError:
             raise ConfigError(f"bad fault {text!r}: expected KIND[:DRONE]@SECONDS") from None
-        if kind not in ("kill-companion", "kill-stub", "garbage") or not math.isfinite(at_s):
+        if kind not in FAULT_KINDS or not math.isfinite(at_s):
             raise ConfigError(
-                f"bad fault {text!r}: kinds kill-companion:N@T, kill-stub:N@T, garbage@T"
+                f"bad fault {text!r}: kill-companion:N@T, kill-stub:N@T, stall-companion:N@T, "
+                "garbage@T"
             )
         if kind != "garbage" and drone_id is None:
             raise ConfigError(f"bad fault {text!r}: which drone? (e.g. {kind}:2@60)")
@@ -83,6 +91,7 @@ class SimulationSpec:
     drones: int = 3
     area: Path | None = None  # None: the paper's layout, 200 m x 100 m per drone
     targets: list[tuple[float, float]] = field(default_factory=lambda: [PAPER_TARGET_M])
+    decoys: list[tuple[float, float]] = field(default_factory=list)  # transient look-alikes
     false_positive_rate: float = 0.0
     recruit_distance_m: float = 1000.0
     autopilot: str = "px4"  # px4, ardupilot or mixed (odd drones PX4, even ArduPilot)
@@ -160,6 +169,10 @@ class Simulation:
             "targets": [
                 {"name": f"target-{i + 1}", "x_m": x, "y_m": y}
                 for i, (x, y) in enumerate(spec.targets)
+            ],
+            "decoys": [
+                {"name": f"decoy-{i + 1}", "x_m": x, "y_m": y, "max_detections": 12}
+                for i, (x, y) in enumerate(spec.decoys)
             ],
             "false_positive_rate": spec.false_positive_rate,
         }
@@ -341,6 +354,12 @@ class Simulation:
             group.kill(f"companion{fault.drone}")
         elif fault.kind == "kill-stub":
             group.kill(f"stub{fault.drone}")
+        elif fault.kind == "stall-companion":
+            child = group.children[f"companion{fault.drone}"].process
+            child.send_signal(signal.SIGSTOP)
+            time.sleep(STALL_WALL_S)  # the whole watch loop waits: nothing else is due
+            child.send_signal(signal.SIGCONT)
+            record["stall_wall_s"] = STALL_WALL_S
         else:
             record["messages"] = send_garbage(bus, keys, random.Random(self.spec.seed))
         self.faults_done.append(record)
@@ -401,7 +420,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument("--force", action="store_true", help="replace a non-empty --out")
     p.add_argument("--drones", type=int, default=3)
     p.add_argument("--area", type=Path, help="GeoJSON area (default: the paper's layout)")
-    p.add_argument("--targets", help="'X,Y;X,Y' mission-frame metres (default: the paper's)")
+    p.add_argument(
+        "--targets", help="'X,Y;X,Y' mission-frame metres, or none (default: the paper's)"
+    )
     p.add_argument(
         "--false-positive-rate",
         type=float,
@@ -436,16 +457,18 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.set_defaults(func=run)
 
 
-def _targets(text: str | None) -> list[tuple[float, float]]:
-    if not text:
-        return [PAPER_TARGET_M]
+def _points(text: str | None, default: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    if text is None:
+        return default
+    if text.strip().lower() == "none":
+        return []
     targets = []
     for part in text.split(";"):
         try:
             x_text, y_text = part.split(",")
             targets.append((float(x_text), float(y_text)))
         except ValueError:
-            raise ConfigError(f"bad --targets {text!r}: expected 'X,Y;X,Y'") from None
+            raise ConfigError(f"bad point list {text!r}: expected 'X,Y;X,Y' or none") from None
     return targets
 
 
@@ -467,7 +490,8 @@ def run(args: argparse.Namespace) -> int:
     spec = SimulationSpec(
         drones=args.drones,
         area=args.area,
-        targets=_targets(args.targets),
+        targets=_points(args.targets, [PAPER_TARGET_M]),
+        decoys=_points(args.decoys, []),
         false_positive_rate=args.false_positive_rate,
         recruit_distance_m=args.recruit_distance,
         autopilot=args.autopilot,

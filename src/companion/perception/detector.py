@@ -15,6 +15,9 @@ Scenario file (YAML), every field optional except `targets`:
     p_detect_at_range: 0.3        # falls linearly to this at the camera's range, 0 beyond
     position_noise_m: 1.0         # standard deviation of the reported x and y, m
     false_positive_rate: 0.01     # probability per frame of a spurious detection in the footprint
+    decoys:                       # look-alikes seen only for a while (a shadow, an animal
+      - {name: shadow, x_m: 120.0, y_m: 30.0, max_detections: 12}   # that moves off): the
+                                  # orbit of Phase 2 then fails to confirm them
 """
 
 from __future__ import annotations
@@ -70,6 +73,12 @@ class ScenarioTarget(BaseModel):
     z_m: float = 0.0
 
 
+class ScenarioDecoy(ScenarioTarget):
+    """Something that looks like a person for its first `max_detections` detections only."""
+
+    max_detections: int = Field(default=12, ge=1)
+
+
 class DetectionScenario(BaseModel):
     """Ground truth and sensor behaviour for the simulated detector."""
 
@@ -77,6 +86,7 @@ class DetectionScenario(BaseModel):
 
     seed: int = 0
     targets: list[ScenarioTarget]
+    decoys: list[ScenarioDecoy] = Field(default_factory=list)
     p_detect_max: float = Field(default=0.95, ge=0.0, le=1.0)
     full_range_m: float = Field(default=40.0, gt=0.0)
     p_detect_at_range: float = Field(default=0.3, ge=0.0, le=1.0)
@@ -117,16 +127,22 @@ class SimulatedDetector:
     def __init__(self, scenario: DetectionScenario, seed: int | None = None) -> None:
         self.scenario = scenario
         self._rng = random.Random(scenario.seed if seed is None else seed)
+        self._decoy_detections = [0] * len(scenario.decoys)
 
     def detect(self, frame: CameraFrame) -> list[Detection]:
         s = self.scenario
         detections: list[Detection] = []
-        for target in s.targets:
+        for index, target in enumerate([*s.targets, *s.decoys]):
             point = (target.x_m, target.y_m, target.z_m)
             if not in_view(frame.camera, frame.position, frame.pointing, point):
                 continue
+            decoy = index - len(s.targets)  # >= 0 for a decoy
+            if decoy >= 0 and self._decoy_detections[decoy] >= s.decoys[decoy].max_detections:
+                continue
             p = s.detection_probability(math.dist(frame.position, point), frame.camera.range_m)
             if self._rng.random() < p:
+                if decoy >= 0:
+                    self._decoy_detections[decoy] += 1
                 detections.append(
                     Detection(
                         target.x_m + self._rng.gauss(0.0, s.position_noise_m),

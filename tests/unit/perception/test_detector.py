@@ -91,3 +91,26 @@ def test_scenario_file_and_errors(tmp_path: Path) -> None:
     path.write_text("- not a mapping\n")
     with pytest.raises(ConfigError):
         DetectionScenario.from_file(path)
+
+
+def test_a_decoy_is_seen_only_for_its_first_detections() -> None:
+    from companion.perception.camera import CameraModel, CameraPointing
+    from companion.perception.detector import (
+        CameraFrame,
+        DetectionScenario,
+        SimulatedDetector,
+    )
+
+    scenario = DetectionScenario.from_dict(
+        {
+            "targets": [],
+            "decoys": [{"name": "shadow", "x_m": 0.0, "y_m": 0.0, "max_detections": 5}],
+            "p_detect_max": 1.0,
+            "false_positive_rate": 0.0,
+        }
+    )
+    detector = SimulatedDetector(scenario, seed=3)
+    camera = CameraModel.from_degrees(90.0, -90.0)
+    frame = CameraFrame(0.0, (0.0, 0.0, 20.0), CameraPointing(0.0, -math.pi / 2), camera)
+    seen = [len(detector.detect(frame)) for _ in range(20)]
+    assert seen == [1] * 5 + [0] * 15
