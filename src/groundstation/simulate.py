@@ -424,6 +424,10 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--targets", help="'X,Y;X,Y' mission-frame metres, or none (default: the paper's)"
     )
     p.add_argument(
+        "--decoys",
+        help="'X,Y;X,Y': look-alikes seen only briefly (false positives Phase 2 must dismiss)",
+    )
+    p.add_argument(
         "--false-positive-rate",
         type=float,
         default=0.0,
