@@ -66,7 +66,8 @@ def test_px4_offboard_needs_a_prior_stream_then_fails_over_to_hold(stubs, client
 
 def test_px4_offboard_body_frame_and_refused_setpoints(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
-    stubs(stub_args(unused_udp_port, speedup=10.0))
+    # a 3 s loss timeout (0.3 s of wall time): a busy test machine does not trip it by accident
+    stubs([*stub_args(unused_udp_port, speedup=10.0), "--offboard-loss-s", "3"])
     _px4_offboard_airborne(client)
     start = client.local_position()
     # refused: NaN, infinite, too fast, unknown frame, partial mask; none moves the vehicle,
@@ -149,7 +150,7 @@ def test_retried_command_is_acknowledged_but_not_executed_twice(stubs, clients,
 def test_px4_rtl_climbs_returns_and_lands(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     stub = stubs([*stub_args(unused_udp_port, speedup=10.0), "--param", "RTL_RETURN_ALT=12",
-                  "--param", "MPC_LAND_SPEED=2"])
+                  "--param", "MPC_LAND_SPEED=2", "--offboard-loss-s", "3"])
     _px4_offboard_airborne(client)
     client.stream_velocity(4.0, 3.0, 0.0, wall_s=0.5)  # ~20 m away
     assert client.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
@@ -166,8 +167,9 @@ def test_px4_rtl_climbs_returns_and_lands(stubs, clients, unused_udp_port):
 def test_low_battery_triggers_rtl(stubs, clients, unused_udp_port, autopilot, rtl_mode):
     client = clients(unused_udp_port)
     # 30 mAh: hovering at ~15 A drains it in seconds of simulated time
+    extra = ["--offboard-loss-s", "3"] if autopilot == "px4" else []
     stub = stubs([*stub_args(unused_udp_port, autopilot=autopilot, speedup=10.0),
-                  "--battery-mah", "30"])
+                  "--battery-mah", "30", *extra])
     client.wait_ready()
     if autopilot == "px4":
         _px4_offboard_airborne(client, climb_wall_s=0.1)

@@ -139,7 +139,7 @@ def test_mission_upload_download_and_clear(stubs, clients, unused_udp_port):
 
 def test_px4_fence_breach_holds(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
-    stub = stubs(stub_args(unused_udp_port, speedup=5.0))
+    stub = stubs([*stub_args(unused_udp_port, speedup=5.0), "--offboard-loss-s", "3"])
     client.wait_ready()
     fence = _square_fence(42.0, 12.0, 15.0)
     assert _upload(client, fence, M.MAV_MISSION_TYPE_FENCE) == M.MAV_MISSION_ACCEPTED
