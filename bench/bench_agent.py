@@ -17,7 +17,8 @@ that end themselves at a deadline) running beside them. Measured:
   streamer's sends, wall-clock microsecond stamps, read with pymavlink): the achieved rate over
   the streaming span and the p99 / max interval. This is the sending side; the stub logs no count
   of setpoints it accepted;
-- CPU: user+system seconds of the companion and of the stub (from /proc) over the run / wall.
+- CPU: user+system seconds of the companion and of the stub (from /proc, sampled every second)
+  per wall second over the same span as the tick intervals.
 
 Part 2, peer-state latency: P probe processes (this script with `--probe`), each shaped like a
 companion's traffic: a `swarmcore.bus` session (peer mode, loopback, multicast off, a full mesh as
@@ -233,13 +234,18 @@ class CpuSampler:
         inside = [s for s in self.samples if start_s <= s[0] <= end_s]
         if len(inside) < 2:
             return {}
-        (t0, _), (t1, last) = inside[0], inside[-1]
+        first: dict[int, float] = {}
+        last: dict[int, tuple[str, float]] = {}
+        for _, snapshot in inside:
+            for pid, (kind, cpu) in snapshot.items():
+                first.setdefault(pid, cpu)
+                last[pid] = (kind, cpu)
+        span_s = inside[-1][0] - inside[0][0]
         used: dict[str, float] = {}
         for pid, (kind, cpu1) in last.items():
-            # a process started inside the window counts from its first sample
-            cpu0 = next(snap[pid][1] for _, snap in inside if pid in snap)
-            used[kind] = used.get(kind, 0.0) + (cpu1 - cpu0)
-        return {k: v / (t1 - t0) for k, v in used.items()}
+            # a process started or ended inside the window counts while it was seen
+            used[kind] = used.get(kind, 0.0) + cpu1 - first[pid]
+        return {k: v / span_s for k, v in used.items()}
 
 
 # ---------------------------------------------------------------------------- part 1: the tick
@@ -260,24 +266,23 @@ def run_tick_case(load: int, window_s: float, work: Path) -> TickCase:
     out.mkdir(parents=True)
     spec = SimulationSpec(drones=1, speedup=1.0, timeout_s=window_s)
     load_avg = loadavg()
-    started = time.time()
     with ProcessGroup(out) as burners, CpuSampler() as sampler:
         for i in range(load):
             burners.start(f"burner{i}", burner_argv(window_s + 300.0))
         Simulation(spec, out).run()
-    ended = time.time()
     records = read_jsonl(out / "logs" / "drone1.jsonl")
     walls = tick_walls(records)
     note = "" if walls else "no tick records"
     if walls:
         walls = [w for w in walls if w >= walls[0] + TICK_SKIP_S]
+    cpu = sampler.cores(walls[0], walls[-1]) if len(walls) > 1 else {}
     setpoints = setpoint_stamps(out / "logs" / "drone1.tlog")
     return TickCase(
         load=load,
         ticks=interval_stats(walls, PERIOD_S),
         setpoints=interval_stats(setpoints, PERIOD_S),
         counters=end_counters(records),
-        cpu=sampler.cores(started, ended),
+        cpu=cpu,
         load_avg=load_avg,
         note=note,
     )

@@ -155,3 +155,17 @@ def test_tiny_probe_case(ba: ModuleType, tmp_path: Path) -> None:
     result = ba.run_probe_case(2, 0, 2.0, tmp_path, startup_s=8.0)
     assert result.note == "" and result.latency["n"] > 0
     assert 0.0 < result.latency["median_ms"] < 1000.0
+
+
+def test_cpu_sampler_window(ba: ModuleType) -> None:
+    sampler = ba.CpuSampler()
+    sampler.samples = [
+        (0.0, {1: ("companion", 0.0), 2: ("stub", 1.0)}),
+        (1.0, {1: ("companion", 0.5), 2: ("stub", 1.2)}),
+        (2.0, {1: ("companion", 1.0), 3: ("stub", 0.0)}),  # stub 2 ended, stub 3 started
+        (3.0, {1: ("companion", 1.5), 3: ("stub", 0.3)}),
+    ]
+    cores = sampler.cores(0.0, 3.0)
+    assert cores["companion"] == pytest.approx(0.5)
+    assert cores["stub"] == pytest.approx((0.2 + 0.3) / 3.0)
+    assert sampler.cores(5.0, 6.0) == {}
