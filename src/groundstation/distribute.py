@@ -386,15 +386,24 @@ def add_bus_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _one_line(exc: ConfigError) -> ConfigError:
+    """A configuration error on one line (pydantic's messages span several)."""
+    parts = [line.strip() for line in str(exc).splitlines()]
+    return ConfigError(" ".join(p for p in parts if p and not p.startswith("For further")))
+
+
 def bus_config_from(args: argparse.Namespace) -> BusConfig:
     """The bus configuration: the file (if any), then --connect / --listen."""
-    config = BusConfig() if args.bus_config is None else BusConfig.from_file(args.bus_config)
     update: dict[str, list[str]] = {}
     if args.connect:
         update["connect"] = list(args.connect)
     if args.listen:
         update["listen"] = list(args.listen)
-    return config if not update else BusConfig.from_dict({**config.model_dump(), **update})
+    try:
+        config = BusConfig() if args.bus_config is None else BusConfig.from_file(args.bus_config)
+        return config if not update else BusConfig.from_dict({**config.model_dump(), **update})
+    except ConfigError as exc:
+        raise _one_line(exc) from None
 
 
 def plan_file(path: Path) -> Path:
