@@ -170,3 +170,31 @@ async def test_monitor_once_shows_two_drones_then_one_vanishing(
     assert last["1"][1] == "ok" and last["2"][1] == "gone"
     assert "drones 2 (ok 1)" in frames[-1].splitlines()[0]
     assert vanished_after_s < 10
+
+
+def test_monitor_on_a_terminal_redraws_in_place(unused_tcp_port: int) -> None:
+    import pty
+    import subprocess
+
+    leader, follower = pty.openpty()
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    try:  # a few small frames: they fit the terminal's buffer until read below
+        proc = subprocess.run(
+            [sys.executable, "-m", "groundstation.cli", "monitor", "--mission", MISSION,
+             "--duration", "1.6", "--interval", "0.5", "--listen", ep(unused_tcp_port)],
+            stdout=follower, stderr=subprocess.PIPE, env=env, cwd=ROOT, timeout=30, check=False)
+    finally:
+        os.close(follower)
+    chunks = []
+    try:
+        with contextlib.suppress(OSError):  # EIO once the terminal's other end is closed
+            while data := os.read(leader, 65536):
+                chunks.append(data)
+    finally:
+        os.close(leader)
+    assert proc.returncode == 0, proc.stderr
+    text = b"".join(chunks).decode()
+    frames = text.split("\x1b[H\x1b[2J")
+    assert text.startswith("\x1b[H\x1b[2J") and len(frames) - 1 >= 3  # every 0.5 s and at the end
+    assert all("(no drone seen yet)" in frame for frame in frames[1:])
+    assert "---" not in text
