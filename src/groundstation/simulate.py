@@ -7,6 +7,8 @@
 2. starts one `sim_vehicle_stub` per drone (each at its own home, its start point) and one
    `companion` per drone, all as separate processes: MAVLink on 127.0.0.1, zenoh peers on
    tcp/127.0.0.1 with multicast scouting off, every companion connected to every other;
+   hands each companion its plan over zenoh (`groundstation.distribute`, acknowledged by
+   digest);
 3. watches the swarm over zenoh (this process is a peer too), injects the faults asked for,
    and waits until every companion has ended (landed, killed, or the time limit);
 4. stops every process it started (also on Ctrl-C or a failure), then writes the figures and
@@ -34,11 +36,12 @@ from typing import Any
 
 import yaml
 
+from groundstation.distribute import distribute
 from groundstation.processes import ProcessGroup, free_ports
 from swarmcore.bus import Bus, BusConfig, QueueMode
 from swarmcore.errors import ConfigError
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
-from swarmcore.plan import load_plan
+from swarmcore.plan import Plan, load_plan
 from swarmcore.wire import Channel, Keys, WireDecoder
 
 logger = logging.getLogger(__name__)
@@ -153,6 +156,7 @@ class Simulation:
         self.faults_done: list[dict[str, Any]] = []
         self.t0_wall_s = 0.0
         self.companion_exit: dict[int, int | None] = {}
+        self.distribution: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ set-up
     def prepare(self) -> Path:
@@ -264,8 +268,8 @@ class Simulation:
                     str(sysid),
                     "--link",
                     link,
-                    "--plan",
-                    str(plan_dir),
+                    "--plan-wait",  # the plan comes over zenoh from this process
+                    "60",
                     "--log-dir",
                     str(self.logs),
                     "--scenario",
@@ -285,11 +289,12 @@ class Simulation:
                     connect=[f"tcp/127.0.0.1:{p}" for p in zenoh_ports.values()],
                 )
             try:
-                asyncio.run(self._watch(group, sysids, Keys(plan.mission_id), bus_config))
+                asyncio.run(self._watch(group, plan, Keys(plan.mission_id), bus_config))
             except KeyboardInterrupt:
                 print("simulate: interrupted; stopping every process", file=sys.stderr)
                 raise
         return {
+            "distribution": self.distribution,
             "faults": self.faults_done,
             "companion_exit": self.companion_exit,
             "speedup": spec.speedup,
@@ -300,9 +305,10 @@ class Simulation:
         return (time.time() - self.t0_wall_s) * self.spec.speedup
 
     async def _watch(
-        self, group: ProcessGroup, sysids: list[int], keys: Keys, bus_config: BusConfig
+        self, group: ProcessGroup, plan: Plan, keys: Keys, bus_config: BusConfig
     ) -> None:
         spec = self.spec
+        sysids = sorted(plan.drones)
         pending = sorted(spec.faults, key=lambda f: f.at_s)
         decoder = WireDecoder(keys)
         phases: dict[int, str] = {}
@@ -312,6 +318,19 @@ class Simulation:
             Bus.open(bus_config) as bus,
             bus.subscribe(keys.all_drones(Channel.STATE), QueueMode.LATEST) as states,
         ):
+            result = await distribute(bus, plan, sysids, timeout_s=60.0, resend_s=0.5)
+            self.distribution = {
+                "accepted": result.accepted,
+                "missing": result.missing,
+                "elapsed_s": round(result.elapsed_s, 2),
+            }
+            print(
+                f"simulate: plans distributed over zenoh in {result.elapsed_s:.1f} s, "
+                f"acknowledged by {result.accepted}",
+                flush=True,
+            )
+            if not result.ok:
+                print(f"simulate: no plan acknowledgement from {result.missing}", file=sys.stderr)
             while True:
                 while (sample := states.get_nowait()) is not None:
                     message = decoder.decode(sample.key, sample.payload)

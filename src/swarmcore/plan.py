@@ -322,7 +322,12 @@ def plan_to_yaml(plan: Plan) -> str:
     )
 
 
-class _PlanDumper(yaml.SafeDumper):
+# libyaml's C emitter and parser where the machine has them (a large plan: seconds, not tens).
+_SafeDumper: type[yaml.SafeDumper] = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+_SafeLoader: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _PlanDumper(_SafeDumper):  # type: ignore[valid-type,misc]
     """Writes lists of numbers on one line (points, knots), everything else in block style."""
 
 
@@ -354,7 +359,7 @@ def save_plan(plan: Plan, path: str | Path) -> None:
 def plan_from_yaml(text: str, source: str = "<plan>") -> Plan:
     """Parse and validate plan YAML; PlanError (one line: what and where) if it is not a plan."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_SafeLoader)  # a safe loader (C or Python)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark is not None else source
