@@ -21,12 +21,14 @@ once has done so, to the first companion's last tick):
 - tick rate: ticks per wall second per companion in the window (median and minimum);
 - setpoints: the largest gap between two SET_POSITION_TARGET_LOCAL_NED in any companion's tlog
   inside the window (PX4 leaves OFFBOARD after 1 s without one), and the median send rate;
+  `(k silent)`: k companions sent fewer than two in the window (they never got control of
+  their vehicle, e.g. OFFBOARD refused because their neutral stream was too slow);
 - teammates fresh: mean over ticks of len(neighbours) / (N - 1) in the tick records (a teammate
   drops out of `neighbours` after 2 s without a state), and the share of ticks that had all;
 - peer latency: the probes' DroneState latency (median, p99) through the swarm's network;
 - CPU: cores used by the companions, the stubs and this process (router / watcher) from /proc.
 "Real time" here: tick p99 <= 100 ms, no setpoint gap over 500 ms and teammates fresh in at
-least 99 % of ticks.
+least 99 % of ticks, every companion ticking and streaming.
 
 Part 2, speed-up: the full paper mission (3 drones, the paper's target) at each speed-up in
 turn, `success` and the checks of summary.json (groundstation.report); stops at the first
@@ -96,6 +98,7 @@ class SwarmResult:
     rate_median_hz: float = math.nan
     rate_min_hz: float = math.nan
     setpoint_gap_ms: float = math.nan
+    silent: int = 0  # ticking companions that sent no setpoint stream in the window
     setpoint_rate_hz: float = math.nan
     fresh_mean: float = math.nan
     fresh_all: float = math.nan
@@ -112,6 +115,7 @@ class SwarmResult:
             self.ticking == self.case.drones
             and self.ticks.get("p99_ms", math.inf) <= 2e3 * PERIOD_S
             and self.setpoint_gap_ms <= 500.0
+            and self.silent == 0
             and self.fresh_all >= 0.99
         )
 
@@ -257,8 +261,8 @@ def analyse(result: SwarmResult, out: Path, sampler: ba.CpuSampler | None, probe
             if len(stamps) >= 2:
                 gaps.append(float(np.max(np.diff(stamps))))
                 sp_rates.append((len(stamps) - 1) / (stamps[-1] - stamps[0]))
-            else:
-                gaps.append(math.inf)  # a companion that streamed nothing in the window
+            else:  # never took control (e.g. OFFBOARD refused), or stopped streaming
+                result.silent += 1
         if gaps:
             result.setpoint_gap_ms = max(gaps) * 1e3
         if sp_rates:
@@ -288,7 +292,8 @@ def swarm_table(results: list[SwarmResult]) -> str:
             f"| {ba.fmt(t.get('p99_ms', math.nan))} | {ba.fmt(t.get('max_ms', math.nan))} "
             f"| {ba.pct(t.get('late_share', math.nan))} | {r.cnt_late} "
             f"| {ba.fmt(r.rate_median_hz)} / {ba.fmt(r.rate_min_hz)} "
-            f"| {ba.fmt(r.setpoint_gap_ms, 0)} | {ba.fmt(r.setpoint_rate_hz)} "
+            f"| {ba.fmt(r.setpoint_gap_ms, 0)}{f' ({r.silent} silent)' if r.silent else ''} "
+            f"| {ba.fmt(r.setpoint_rate_hz)} "
             f"| {ba.pct(r.fresh_mean)} / {ba.pct(r.fresh_all)} "
             f"| {ba.fmt(lat.get('median_ms', math.nan), 2)} / "
             f"{ba.fmt(lat.get('p99_ms', math.nan), 2)} "
