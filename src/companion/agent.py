@@ -289,6 +289,7 @@ class Agent:
                 link_ok=self.vehicle.link_state is LinkState.CONNECTED,
                 ready=self.vehicle.readiness().ready,
                 airborne=vstate.in_air,
+                in_control=self.granted and vstate.mode is FlightMode.OFFBOARD,
             ),
             patrol=self.entry.trajectory,
             peers=peers,

@@ -317,9 +317,16 @@ def _patrol(state: MissionState, tick: _Tick) -> _Result:
         return _start_inspection(state, tick, triggered)
     clock = state.patrol_clock
     assert clock is not None
+    if clock.running and not inputs.vehicle.in_control:
+        # The vehicle is not flying our setpoints (its failsafe hold, a pilot): the lanes it
+        # misses now are not covered, so the patrol waits and is rejoined where it stopped.
+        clock = clock.pause(tick.t_s)
+        state = replace(state, patrol_clock=clock)
+        tick.log("patrol", f"patrol paused at tau = {clock.tau_paused_s:.1f} s: not in control")
     if not clock.running and clock.tau_paused_s < patrol.end_time_s:  # rejoin, unless done
         (x_m, y_m, z_m, yaw_rad), _ = patrol.sample(clock.tau_paused_s)
-        if math.dist(_own_xyz(own), (x_m, y_m, z_m)) > config.rejoin_tolerance_m:
+        away_m = math.dist(_own_xyz(own), (x_m, y_m, z_m))
+        if away_m > config.rejoin_tolerance_m or not inputs.vehicle.in_control:
             objective = Objective.goto(x_m, y_m, z_m, yaw_rad=yaw_rad)
             return state, MissionOutput(Phase.PATROL, objective, patrol_time_s=clock.tau_paused_s)
         clock = clock.run_from(tick.t_s)

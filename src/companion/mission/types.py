@@ -136,6 +136,7 @@ class VehicleStatus:
     link_ok: bool = True  # the MAVLink link to the autopilot is up
     ready: bool = False  # position estimate and health good enough to arm
     airborne: bool = False  # in the air (False: on the ground, landed or never took off)
+    in_control: bool = True  # the vehicle follows our setpoints (False: its failsafe, a pilot)
 
 
 @dataclass(frozen=True, slots=True)

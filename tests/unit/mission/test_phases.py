@@ -349,3 +349,23 @@ def test_dismissal_goes_to_a_pending_target_and_patrol_end_waits_for_pending_one
     assert late.phase is Phase.INSPECT and late.outputs[-1].target_id == make_target_id(1, 9)
     orbit(late, lambda i: ())
     assert late.phase is Phase.RETURN  # dismissed, and the patrol is over
+
+
+def test_the_patrol_waits_while_the_vehicle_is_not_under_our_control() -> None:
+    from companion.mission.types import VehicleStatus
+
+    runner = patrolling(CONFIG, at_tau_s=6.0)
+    lost = VehicleStatus(link_ok=True, ready=True, airborne=True, in_control=False)
+    (px, py, pz, _), _ = PATROL.sample(runner.state.patrol_clock.tau_s(runner.t_s))  # type: ignore[union-attr]
+    out = runner.tick(vehicle=lost, own=own(px, py, pz))
+    tau_paused = out.patrol_time_s
+    assert tau_paused is not None and not runner.state.patrol_clock.running  # type: ignore[union-attr]
+    for _ in range(50):  # 5 s in the autopilot's hold: the patrol time does not advance
+        out = runner.tick(vehicle=lost, own=own(px, py, pz))
+        assert out.patrol_time_s == pytest.approx(tau_paused)
+        assert out.objective is not None  # the agent still wants the vehicle back
+    (qx, qy, qz, _), _ = PATROL.sample(tau_paused)
+    out = runner.tick(own=own(qx, qy, qz))  # control back, at the point where it stopped
+    out = runner.tick(dt_s=1.0, own=own(qx, qy, qz))
+    assert out.objective is not None and out.objective.mode is ControlMode.TRACK
+    assert out.patrol_time_s == pytest.approx(tau_paused + 1.0, abs=0.11)
