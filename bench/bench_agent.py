@@ -18,7 +18,8 @@ that end themselves at a deadline) running beside them. Measured:
   the streaming span and the p99 / max interval. This is the sending side; the stub logs no count
   of setpoints it accepted;
 - CPU: user+system seconds of the companion and of the stub (from /proc, sampled every second)
-  per wall second over the same span as the tick intervals.
+  per wall second over the same span as the tick intervals; `CPU others`: cores busy on the
+  whole machine (/proc/stat) minus ours, i.e. the other users of a shared machine.
 
 Part 2, peer-state latency: P probe processes (this script with `--probe`), each shaped like a
 companion's traffic: a `swarmcore.bus` session (peer mode, loopback, multicast off, a full mesh as
@@ -167,6 +168,17 @@ def _proc_cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
+def _machine_busy_s() -> float | None:
+    """CPU seconds all cores have spent busy since boot (/proc/stat: all but idle, iowait)."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (fields + [0] * 8)[:8]
+    return (user + nice + system + irq + softirq + steal) / CLK_TCK
+
+
 def _proc_children(parent: int) -> dict[int, str]:
     """pid -> command line of the direct children of `parent` (scans /proc)."""
     found: dict[int, str] = {}
@@ -198,7 +210,8 @@ def classify(cmdline: str) -> str:
 
 
 class CpuSampler:
-    """Samples the CPU time of this process's children (by kind) every `period_s`, in a thread."""
+    """Samples the CPU time of this process's children (by kind), of this process (`self`) and
+    of the whole machine every `period_s`, in a thread; `others` = machine - ours."""
 
     def __init__(self, period_s: float = 1.0) -> None:
         self.period_s = period_s
@@ -226,6 +239,9 @@ class CpuSampler:
                 if cpu is not None:
                     snapshot[pid] = (kind, cpu)
             snapshot[me] = ("self", time.process_time())
+            busy = _machine_busy_s()
+            if busy is not None:
+                snapshot[-1] = ("machine", busy)
             self.samples.append((now, snapshot))
             self._stop.wait(self.period_s)
 
@@ -245,7 +261,11 @@ class CpuSampler:
         for pid, (kind, cpu1) in last.items():
             # a process started or ended inside the window counts while it was seen
             used[kind] = used.get(kind, 0.0) + cpu1 - first[pid]
-        return {k: v / span_s for k, v in used.items()}
+        cores = {k: v / span_s for k, v in used.items()}
+        if "machine" in cores:  # everything else running: other users of a shared machine
+            ours = sum(v for k, v in cores.items() if k != "machine")
+            cores["others"] = max(0.0, cores["machine"] - ours)
+        return cores
 
 
 # ---------------------------------------------------------------------------- part 1: the tick
@@ -292,8 +312,8 @@ def tick_table(cases: list[TickCase]) -> str:
     lines = [
         "| burners | load avg at start | tick median ms | tick p99 ms | tick max ms | late>1T "
         "| cnt late | setpoint rate Hz | setpoint p99 ms | setpoint max ms | CPU companion "
-        "| CPU stub |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| CPU stub | CPU others |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cases:
         cnt = "-"
@@ -304,7 +324,7 @@ def tick_table(cases: list[TickCase]) -> str:
             f"| {fmt(c.ticks['max_ms'])} | {pct(c.ticks['late_share'])} | {cnt} "
             f"| {fmt(c.setpoints['rate_hz'])} | {fmt(c.setpoints['p99_ms'])} "
             f"| {fmt(c.setpoints['max_ms'])} | {fmt(c.cpu.get('companion', math.nan), 2)} "
-            f"| {fmt(c.cpu.get('stub', math.nan), 2)} |"
+            f"| {fmt(c.cpu.get('stub', math.nan), 2)} | {fmt(c.cpu.get('others', math.nan), 2)} |"
             + (f" {c.note}" if c.note else "")
         )
     return "\n".join(lines)
@@ -403,6 +423,7 @@ class ProbeResult:
     window_s: float = math.nan
     load_avg: str = "?"
     note: str = ""
+    others_cores: float = math.nan
 
 
 def collect_probes(files: list[Path], end_margin_s: float = 1.0) -> tuple[list[float], dict]:
@@ -420,6 +441,7 @@ def collect_probes(files: list[Path], end_margin_s: float = 1.0) -> tuple[list[f
     ends = [max((s[0] for s in r["samples"]), default=start) for r in results]
     end = min(ends) - end_margin_s
     info["window_s"] = end - start
+    info["window"] = (start, end)
     latencies = [lat for r in results for (t, _, lat) in r["samples"] if start <= t <= end]
     return latencies, info
 
@@ -432,7 +454,7 @@ def run_probe_case(probes: int, load: int, measure_s: float, work: Path,
     until = time.time() + startup_s + measure_s
     load_avg = loadavg()
     files = [out / f"probe{i + 1}.json" for i in range(probes)]
-    with ProcessGroup(out) as group:
+    with ProcessGroup(out) as group, CpuSampler() as sampler:
         for i in range(load):
             group.start(f"burner{i}", burner_argv(startup_s + measure_s + 30.0))
         children = []
@@ -445,26 +467,29 @@ def run_probe_case(probes: int, load: int, measure_s: float, work: Path,
         for child in children:
             with_timeout(child.process, max(1.0, until - time.time()) + 20.0)
     latencies, info = collect_probes(files)
+    cpu = sampler.cores(*info["window"]) if "window" in info else {}
     note = ""
     if info["found"] < probes:
         note = f"{probes - info['found']} probe(s) wrote no result"
     elif not latencies:
         note = f"not every probe heard every teammate: missing {info['missing']}"
     return ProbeResult(probes, load, latency_stats(latencies), info["missing"],
-                       info["zenoh_peers"], info.get("window_s", math.nan), load_avg, note)
+                       info["zenoh_peers"], info.get("window_s", math.nan), load_avg, note,
+                       cpu.get("others", math.nan))
 
 
 def probe_table(results: list[ProbeResult]) -> str:
     lines = [
         "| probes | burners | load avg at start | window s | samples | median ms | p99 ms "
-        "| max ms |",
-        "|---|---|---|---|---|---|---|---|",
+        "| max ms | CPU others |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lines.append(
             f"| {r.probes} | {r.load} | {r.load_avg} | {fmt(r.window_s, 0)} | {r.latency['n']} "
             f"| {fmt(r.latency['median_ms'], 2)} | {fmt(r.latency['p99_ms'], 2)} "
-            f"| {fmt(r.latency['max_ms'], 2)} |" + (f" {r.note}" if r.note else "")
+            f"| {fmt(r.latency['max_ms'], 2)} | {fmt(r.others_cores, 2)} |"
+            + (f" {r.note}" if r.note else "")
         )
     return "\n".join(lines)
 

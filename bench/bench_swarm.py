@@ -26,7 +26,8 @@ once has done so, to the first companion's last tick):
 - teammates fresh: mean over ticks of len(neighbours) / (N - 1) in the tick records (a teammate
   drops out of `neighbours` after 2 s without a state), and the share of ticks that had all;
 - peer latency: the probes' DroneState latency (median, p99) through the swarm's network;
-- CPU: cores used by the companions, the stubs and this process (router / watcher) from /proc.
+- CPU: cores used by the companions, the stubs and this process (router / watcher) from /proc,
+  and `others`: the rest of the machine's busy time (/proc/stat), other users of a shared one.
 "Real time" here: tick p99 <= 100 ms, no setpoint gap over 500 ms and teammates fresh in at
 least 99 % of ticks, every companion ticking and streaming.
 
@@ -279,7 +280,7 @@ def swarm_table(results: list[SwarmResult]) -> str:
         "| N | zenoh | load avg | ticking | window s | tick median ms | tick p99 ms | tick max ms "
         "| late>1T | cnt late | tick rate Hz med/min | setpoint max gap ms | setpoint Hz "
         "| teammates fresh mean / all | peer latency median / p99 ms | CPU cores comp / stub / "
-        "gs | real time |",
+        "gs / others | real time |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
@@ -298,7 +299,8 @@ def swarm_table(results: list[SwarmResult]) -> str:
             f"| {ba.fmt(lat.get('median_ms', math.nan), 2)} / "
             f"{ba.fmt(lat.get('p99_ms', math.nan), 2)} "
             f"| {ba.fmt(cpu.get('companion', math.nan), 2)} / "
-            f"{ba.fmt(cpu.get('stub', math.nan), 2)} / {ba.fmt(cpu.get('self', math.nan), 2)} "
+            f"{ba.fmt(cpu.get('stub', math.nan), 2)} / {ba.fmt(cpu.get('self', math.nan), 2)} / "
+            f"{ba.fmt(cpu.get('others', math.nan), 2)} "
             f"| {'yes' if r.real_time else 'no'} |"
             + (f" {r.note}" if r.note else "")
         )
@@ -316,6 +318,7 @@ class SpeedupResult:
     load_avg: str
     targets: str = ""
     note: str = ""
+    others_cores: float = math.nan
 
 
 def run_speedup(speedup: float, work: Path) -> SpeedupResult:
@@ -328,8 +331,11 @@ def run_speedup(speedup: float, work: Path) -> SpeedupResult:
     load_avg = ba.loadavg()
     started = time.monotonic()
     note = ""
+    t0 = time.time()
     try:
-        info = Simulation(spec, out).run()
+        with ba.CpuSampler() as sampler:
+            info = Simulation(spec, out).run()
+        others = sampler.cores(t0, time.time()).get("others", math.nan)
         summary = write_report(out, info)
     except Exception as exc:  # a failed run is a result here
         return SpeedupResult(speedup, False, {}, math.nan, time.monotonic() - started, load_avg,
@@ -343,16 +349,18 @@ def run_speedup(speedup: float, work: Path) -> SpeedupResult:
     )
     return SpeedupResult(
         speedup, bool(summary.get("success")), dict(summary.get("checks", {})),
-        float(summary.get("mission_time_s") or math.nan), wall, load_avg, found, note)
+        float(summary.get("mission_time_s") or math.nan), wall, load_avg, found, note, others)
 
 
 def speedup_table(results: list[SpeedupResult]) -> str:
-    lines = ["| speed-up | load avg | wall s | mission s | success | failed checks | targets |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| speed-up | load avg | CPU others | wall s | mission s | success | failed checks "
+             "| targets |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in results:
         failed = ", ".join(k for k, v in r.checks.items() if not v) or "-"
         lines.append(
-            f"| {r.speedup:g} | {r.load_avg} | {r.wall_s:.0f} | {ba.fmt(r.mission_time_s, 0)} "
+            f"| {r.speedup:g} | {r.load_avg} | {ba.fmt(r.others_cores, 2)} | {r.wall_s:.0f} "
+            f"| {ba.fmt(r.mission_time_s, 0)} "
             f"| {'yes' if r.success else 'no'} | {failed} | {r.targets or '-'} |"
             + (f" {r.note}" if r.note else "")
         )
