@@ -66,6 +66,7 @@ from companion.vehicle import VelocityCommand as SetpointCommand
 from companion.vehicle.autopilot import Autopilot, FlightMode
 from swarmcore.bus import Bus
 from swarmcore.errors import ConfigError, SwarmError
+from swarmcore.logsetup import RateLimitedLog
 from swarmcore.plan import Plan, drone_digest
 from swarmcore.wire import DroneState, Keys, Phase
 
@@ -160,6 +161,7 @@ class Agent:
         self._requests: asyncio.Queue[VehicleRequest] = asyncio.Queue(maxsize=8)
         self._busy: set[VehicleRequest] = set()
         self._retakes_s: list[float] = []
+        self._waiting_log = RateLimitedLog(logger, period_s=10.0)
         self._next_retake_s = -math.inf
         self.ever_granted = False  # the mission has had the vehicle under its setpoints
         self.overridden = False  # a pilot (or another system) took the vehicle: never fought
@@ -281,13 +283,18 @@ class Agent:
         )
         alerts = tuple(comms.drain_alerts())
         self.counters.alerts_in += len(alerts)
+        readiness = self.vehicle.readiness()
+        if self.state.phase is Phase.WAIT and not readiness.ready:
+            self._waiting_log.warning(
+                "not-ready", time.monotonic(), "waiting for the vehicle: %s", readiness
+            )
         inputs = MissionInputs(
             t_s=t_s,
             own=own,
             battery_frac=vstate.battery_remaining_frac,
             vehicle=VehicleStatus(
                 link_ok=self.vehicle.link_state is LinkState.CONNECTED,
-                ready=self.vehicle.readiness().ready,
+                ready=readiness.ready,
                 airborne=vstate.in_air,
                 in_control=self.granted and vstate.mode is FlightMode.OFFBOARD,
             ),
