@@ -1,4 +1,4 @@
-"""The interim main job: one stub vehicle flies a short scripted flight over real MAVLink.
+"""A smoke flight of the stub vehicle alone: a short scripted flight over real MAVLink.
 
     python scripts/scripted_flight.py --out DIR [--autopilot px4|ardupilot] [--speedup K]
 
@@ -6,7 +6,8 @@ Starts `sim_vehicle_stub` as a separate process on 127.0.0.1, and with raw pymav
 the position estimate, arms, climbs (PX4: OFFBOARD climb; ArduPilot: GUIDED takeoff), flies a
 10 m square with velocity setpoints streamed at 20 Hz, lands and disarms. The vehicle's truth
 log goes to DIR/truth_vehicle1.jsonl. The stub process is stopped on exit, Ctrl-C or failure.
-This stands in for the full mission, which is not built yet; it says so when it runs.
+No companion is involved: it checks a stub vehicle with a plain pymavlink client in under a
+minute (the mission itself: scripts/mission.sh).
 """
 
 from __future__ import annotations
@@ -193,8 +194,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scripted_flight: error: --out {out} exists and is not a directory",
               file=sys.stderr)
         return 2
-    print("== INTERIM SCRIPTED FLIGHT: the full SAR mission is not built yet; this flies one "
-          "stub vehicle through a short scripted flight over real MAVLink on 127.0.0.1 ==",
+    print("== SCRIPTED SMOKE FLIGHT: one stub vehicle, flown by a plain pymavlink client over "
+          "real MAVLink on 127.0.0.1 (the SAR mission itself: scripts/mission.sh) ==",
           flush=True)
     out.mkdir(parents=True, exist_ok=True)
     truth_path = out / "truth_vehicle1.jsonl"

@@ -1,4 +1,5 @@
-"""scripts/scripted_flight.py, the README's interim main job, runs end to end."""
+"""scripts/scripted_flight.py, the stub's smoke flight with a plain pymavlink client, runs end to
+end."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def test_scripted_flight_flies_a_square_and_lands(tmp_path, autopilot):
         capture_output=True, text=True, timeout=60,
     )
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "INTERIM SCRIPTED FLIGHT" in result.stdout
+    assert "SCRIPTED SMOKE FLIGHT" in result.stdout
     truth = out / "truth_vehicle1.jsonl"
     assert f"truth log: {truth}" in result.stdout
     records = [json.loads(line) for line in truth.read_text().splitlines()]
