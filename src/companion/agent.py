@@ -164,6 +164,7 @@ class Agent:
         self._waiting_log = RateLimitedLog(logger, period_s=10.0)
         self._next_retake_s = -math.inf
         self.ever_granted = False  # the mission has had the vehicle under its setpoints
+        self._take_control_failed = False  # the last take-control request failed
         self.overridden = False  # a pilot (or another system) took the vehicle: never fought
         self._last_frame_s = -math.inf
         self._pending_detections: tuple[Detection, ...] | None = None
@@ -418,11 +419,11 @@ class Agent:
                 detail=mode.value,
                 takeover=self.overridden,
             )
+        retry_takeoff = self.state.phase is Phase.TAKEOFF and self._take_control_failed
         wanted = (
-            self.ever_granted
+            ((self.ever_granted and in_air) or retry_takeoff)
             and not self.granted
             and not self.overridden
-            and in_air
             and output.objective is not None
             and t_s >= self._next_retake_s
         )
@@ -470,6 +471,8 @@ class Agent:
                 )
             except SwarmError as exc:
                 self.counters.request_failures += 1
+                if request is VehicleRequest.TAKE_CONTROL:
+                    self._take_control_failed = True
                 logger.warning("%s failed: %s", request.value, exc)
                 self.log.write(
                     "event",
@@ -484,6 +487,9 @@ class Agent:
         """Arm if needed and hand the vehicle to our setpoints (OFFBOARD / GUIDED)."""
         vehicle = self.vehicle
         await vehicle.wait_ready(self.config.ready_timeout_s)
+        # The setpoint stream and PX4's pre-roll run on the vehicle's clock: wait until its
+        # rate is measured, or a vehicle run faster than real time gets too slow a stream.
+        await vehicle.wait_for(lambda: vehicle.clock.rate_known, 10.0, "the vehicle clock")
         airborne = vehicle.state().in_air
         if vehicle.autopilot is Autopilot.ARDUPILOT and not airborne:
             # ArduCopter does not leave the ground on velocity targets: GUIDED, arm, NAV_TAKEOFF.
@@ -498,6 +504,7 @@ class Agent:
             if not vehicle.state().armed:
                 await vehicle.arm()
         self.granted = self.ever_granted = True
+        self._take_control_failed = False
 
     async def _finish_landed(self) -> None:
         self.granted = False

@@ -50,6 +50,14 @@ class VehicleClock:
         self.reboots_seen = 0
 
     @property
+    def rate_known(self) -> bool:
+        """True once the vehicle's time has been followed over `min_rate_span_s` of wall time, so
+        that `rate` (and with it every sleep on this clock) is measured, not assumed."""
+        return len(self._samples) >= 2 and (
+            self._samples[-1][0] - self._samples[0][0] >= self._min_rate_span_s
+        )
+
+    @property
     def synced(self) -> bool:
         """True once the vehicle has reported its time at least once."""
         return self.samples_seen > 0
@@ -63,8 +71,11 @@ class VehicleClock:
         if self._last_boot_s is not None and boot_s < self._last_boot_s - 1.0:
             # The vehicle rebooted: keep this clock monotonic.
             self.reboots_seen += 1
-            logger.warning("vehicle time went back (%.3f s -> %.3f s): vehicle rebooted?",
-                           self._last_boot_s, boot_s)
+            logger.warning(
+                "vehicle time went back (%.3f s -> %.3f s): vehicle rebooted?",
+                self._last_boot_s,
+                boot_s,
+            )
             self._offset_s = self.now_s() - boot_s
             self._samples.clear()
         elif self._last_boot_s is not None and boot_s < self._last_boot_s:

@@ -80,7 +80,7 @@ def test_six_drones_two_targets_and_a_malformed_message_burst(tmp_path: Path) ->
     summary, out = fly(
         tmp_path,
         drones=6,
-        targets=[(100.0, 50.0), (500.0, 150.0)],
+        targets=[(50.0, 60.0), (450.0, 150.0)],
         recruit_distance_m=250.0,
         faults=[Fault.parse("garbage@60")],
     )

@@ -54,12 +54,16 @@ class FakeState:
         self.mode, self.armed, self.in_air = mode, armed, in_air
 
 
+class FakeClock(ManualClock):
+    rate_known = True
+
+
 class FakeVehicle:
     """Answers like an autopilot that refuses to arm."""
 
     def __init__(self) -> None:
         self.autopilot = Autopilot.PX4
-        self.clock = ManualClock(5.0)
+        self.clock = FakeClock(5.0)
         self.calls: list[str] = []
         self.current = FakeState(FlightMode.HOLD)
 
@@ -68,6 +72,9 @@ class FakeVehicle:
 
     async def wait_ready(self, timeout_s: float) -> None:
         self.calls.append("wait_ready")
+
+    async def wait_for(self, predicate: Any, timeout_s: float, what: str) -> None:
+        assert predicate(), what
 
     async def start_offboard(self) -> None:
         self.calls.append("start_offboard")
