@@ -263,6 +263,7 @@ class Agent:
 
     def tick(self, t_s: float, comms: DroneComms) -> None:
         """One control tick: never raises on bad input (the parts drop and count it)."""
+        started_s = time.perf_counter()
         self.counters.ticks += 1
         vstate = self.vehicle.state()
         own = None
@@ -342,7 +343,15 @@ class Agent:
         pointing = self._camera(own, output)
         self._pending_detections = self._look(t_s, own, pointing)
         self._log_tick(
-            t_s, own, vstate.battery_remaining_frac, output, control, sent, peers, pointing
+            t_s,
+            own,
+            vstate.battery_remaining_frac,
+            output,
+            control,
+            sent,
+            peers,
+            pointing,
+            compute_ms=(time.perf_counter() - started_s) * 1e3,
         )
 
     def _camera(self, own: OwnState | None, output: MissionOutput) -> CameraPointing | None:
@@ -544,8 +553,10 @@ class Agent:
         sent: SetpointCommand | None,
         peers: dict[int, DroneState],
         pointing: CameraPointing | None,
+        compute_ms: float,
     ) -> None:
         tasks = None
+        comms = self.comms
         mode = output.objective.mode.name if output.objective is not None else None
         if control is not None:
             tasks = [[t.name, list(t.error)] for t in control.diagnostics.tasks]
@@ -562,10 +573,14 @@ class Agent:
             mode=mode,
             tasks=tasks,
             target=output.target_id,
-            neighbours=[[p.sender, p.x_m, p.y_m, p.z_m] for p in peers.values()],
+            neighbours=[
+                [p.sender, p.x_m, p.y_m, p.z_m, comms.peer_age_s(p.sender) if comms else None]
+                for p in peers.values()
+            ],
             camera=None if pointing is None else [pointing.yaw_rad, pointing.pitch_rad],
             detections=None
             if self._pending_detections is None
             else [[d.x_m, d.y_m, d.confidence] for d in self._pending_detections],
             battery=battery,
+            compute_ms=round(compute_ms, 3),
         )

@@ -4,7 +4,8 @@ Record kinds (field `kind`):
 - `tick`: t_s (vehicle clock), phase, patrol_t_s, pose [x, y, z, yaw] and velocity [vx, vy, vz]
   (mission ENU), command [vx, vy, vz, omega] as sent (or null when no setpoint of ours), mode
   (control mode), tasks (active tasks in priority order: name and error), neighbours
-  [[id, x, y, z], ...], camera [yaw, pitch], detections [[x, y, confidence], ...], battery.
+  [[id, x, y, z, age_s], ...], camera [yaw, pitch], detections [[x, y, confidence], ...],
+  battery, compute_ms. docs/agent.md has the full list.
 - `event`: t_s, what (phase, target, failsafe, vehicle, alert_out, alert_in), detail.
 - `start`: sysid, mission_id, origin, plan digest, the configuration.
 - `end`: t_s, reason, counters.
