@@ -262,6 +262,14 @@ def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
     return reports
 
 
+def patrol_finished(track: DroneTrack) -> bool:
+    """The drone's flight log says it went home because its patrol was done."""
+    return any(
+        e.get("what") == "phase_change" and e.get("reason") == "patrol finished"
+        for e in track.events
+    )
+
+
 def separation_bound_m(logs: RunLogs) -> float:
     """The controller's stated pair-separation bound (docs/controller.md): sigma_CA - ramp
     - 2 v (tau + 2 dt) with ramp 1.5 m, tau 0.3 s, dt 0.05 s, v the cruise speed."""
@@ -487,7 +495,9 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         if int(d) not in killed
     )
     identified = [t for t in targets if t.get("identified_s") is not None]
-    true_count = len(logs.true_targets)
+    matched = {t.get("true_name") for t in identified if (t.get("error_m") or math.inf) <= 5.0}
+    true_names = {t.get("name") for t in logs.true_targets}
+    flew = [s for s in logs.tracks if s not in killed]
     summary: dict[str, Any] = {
         "drones": sorted(logs.tracks),
         "targets": targets,
@@ -521,7 +531,11 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         "final_states": finals,
         "faults": info.get("faults", []),
         "checks": {
-            "all_targets_identified": true_count > 0 and len(identified) >= true_count,
+            "all_targets_identified": true_names <= matched,
+            "no_false_identification": len(matched) == len(identified),
+            "all_surviving_drones_finished_their_patrol": all(
+                patrol_finished(logs.tracks[s]) for s in flew
+            ),
             "all_surviving_drones_landed": landed_ok,
             "separation_above_bound": whole is not None and whole >= bound,
         },
