@@ -29,7 +29,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from swarmcore.bus import BusConfig
-from swarmcore.errors import ConfigError
+from swarmcore.errors import ConfigError, one_line
 from swarmcore.linkspec import parse_link
 
 
@@ -156,6 +156,4 @@ def load_config(
     try:
         return AgentConfig.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"]) or "configuration"
-        raise ConfigError(f"bad configuration: {where}: {first['msg']}") from None
+        raise ConfigError(f"bad configuration: {one_line(exc)}") from None

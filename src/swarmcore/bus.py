@@ -41,7 +41,7 @@ import yaml
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from swarmcore.errors import ConfigError, SwarmError
+from swarmcore.errors import ConfigError, SwarmError, one_line
 
 logger = logging.getLogger(__name__)
 
@@ -100,7 +100,7 @@ class BusConfig(BaseModel):
         try:
             return cls.model_validate(data)
         except ValidationError as exc:
-            raise ConfigError(f"bad bus configuration: {exc}") from None
+            raise ConfigError(f"bad bus configuration: {one_line(exc)}") from None
 
     @classmethod
     def from_file(cls, path: str | Path) -> BusConfig:

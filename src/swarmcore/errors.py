@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pydantic import ValidationError
+
 
 class SwarmError(Exception):
     """Root of every exception this project raises on purpose."""
@@ -61,3 +63,12 @@ class CommandTimeout(CommandError):
     def __init__(self, command: int, tries: int) -> None:
         super().__init__(command, f"command {command}: no COMMAND_ACK after {tries} tries")
         self.tries = tries
+
+
+def one_line(exc: ValidationError) -> str:
+    """A pydantic validation error as one line: `where: what; where: what`."""
+    parts = []
+    for error in exc.errors():
+        where = ".".join(str(p) for p in error["loc"]) or "value"
+        parts.append(f"{where}: {error['msg']}")
+    return "; ".join(parts)

@@ -55,3 +55,13 @@ def test_bad_links_say_why(text: str, reason: str) -> None:
     with pytest.raises(LinkSpecError, match=reason) as info:
         parse_link(text)
     assert "\n" not in str(info.value)
+
+
+def test_validation_errors_are_one_line() -> None:
+    from swarmcore.bus import BusConfig
+    from swarmcore.errors import ConfigError
+
+    with pytest.raises(ConfigError) as info:
+        BusConfig.from_dict({"mode": "nonsense", "listen": ["x"]})
+    text = str(info.value)
+    assert "\n" not in text and "mode" in text and "listen" in text

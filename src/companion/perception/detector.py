@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from shapely.geometry import Point
 
 from companion.perception.camera import CameraModel, CameraPointing, Vec3, footprint, in_view
-from swarmcore.errors import ConfigError
+from swarmcore.errors import ConfigError, one_line
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,7 +99,7 @@ class DetectionScenario(BaseModel):
         try:
             return cls.model_validate(data)
         except ValidationError as exc:
-            raise ConfigError(f"bad detection scenario: {exc}") from None
+            raise ConfigError(f"bad detection scenario: {one_line(exc)}") from None
 
     @classmethod
     def from_file(cls, path: str | Path) -> DetectionScenario:
