@@ -7,7 +7,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$root/scripts/setup.sh"
 cd "$root"
 echo "== ruff" >&2
-ruff check src tests bench
+ruff check companion groundstation sim_vehicle_stub swarmcore tests bench scripts
 echo "== mypy" >&2
 mypy
 echo "== pytest" >&2

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-SRC = Path(__file__).resolve().parents[2] / "src"
+SRC = Path(__file__).resolve().parents[2]
 APPS = ("companion", "groundstation", "sim_vehicle_stub")
 CORE = "swarmcore"
 

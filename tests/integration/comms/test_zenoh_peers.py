@@ -104,7 +104,7 @@ async def peer_process(
         cwd=ROOT,
         stdin=asyncio.subprocess.PIPE,
         stdout=asyncio.subprocess.PIPE,
-        env={**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + str(ROOT)},
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     peer = PeerProcess(proc)
     try:

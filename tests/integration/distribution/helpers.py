@@ -50,7 +50,7 @@ class Companion:
             "--listen", ep(listen), *[a for p in connect for a in ("--connect", ep(p))],
             "--plan-wait", "30", "--log-level", "INFO", *(extra or []),
         ]
-        env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
         with log.open("wb") as out:
             proc = await asyncio.create_subprocess_exec(
                 *argv, stdout=out, stderr=asyncio.subprocess.STDOUT, env=env, cwd=ROOT

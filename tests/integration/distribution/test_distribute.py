@@ -47,7 +47,7 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
             sysid, tmp_path, listen=ports[sysid], udp=unused_udp_port_factory(), connect=[]))
 
     # the operator's command: exit 0 and a table saying both hold their plan
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     gs = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "groundstation.cli", "distribute", str(plan_dir),
         *[a for p in ports.values() for a in ("--connect", ep(p))],
@@ -192,7 +192,7 @@ async def test_no_offer_in_time_is_a_clear_error_and_a_cached_plan_is_reused(
     unused_tcp_port_factory: Callable[[], int],
     unused_udp_port_factory: Callable[[], int],
 ) -> None:
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     base = [sys.executable, "-m", "companion.cli", "--sysid", "1",
             "--link", f"udpin:127.0.0.1:{unused_udp_port_factory()}",
             "--log-dir", str(tmp_path), "--listen", ep(unused_tcp_port_factory()),

@@ -29,7 +29,7 @@ KEYS = Keys(MISSION)
 
 
 async def groundstation(*args: str, timeout_s: float = 30.0) -> tuple[int, str, str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "groundstation.cli", *args,
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE, env=env, cwd=ROOT)
@@ -177,7 +177,7 @@ def test_monitor_on_a_terminal_redraws_in_place(unused_tcp_port: int) -> None:
     import subprocess
 
     leader, follower = pty.openpty()
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     try:  # a few small frames: they fit the terminal's buffer until read below
         proc = subprocess.run(
             [sys.executable, "-m", "groundstation.cli", "monitor", "--mission", MISSION,
