@@ -436,7 +436,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     p.add_argument("--scenario", default="paper", help="scenario name (default: paper)")
     p.add_argument("--out", type=Path, required=True, help="run directory to create")
-    p.add_argument("--force", action="store_true", help="replace a non-empty --out")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out if it is a previous run (never any other non-empty directory)",
+    )
     p.add_argument("--drones", type=int, default=3)
     p.add_argument("--area", type=Path, help="GeoJSON area (default: the paper's layout)")
     p.add_argument(
@@ -495,6 +499,33 @@ def _points(text: str | None, default: list[tuple[float, float]]) -> list[tuple[
     return targets
 
 
+RUN_MARKER = ".sar-swarm-run"  # written into every run directory `simulate` creates
+
+
+def prepare_run_dir(out: Path, force: bool) -> None:
+    """Create `out` (or use it, if empty) and mark it as a run directory of this program.
+
+    A non-empty `out` is replaced only with `force` and only if it carries the marker, i.e.
+    this program made it; anything else (the repository, a home folder, a user's folder) is
+    refused and nothing is deleted.
+    """
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out} exists and is not a directory: refusing to use it")
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / RUN_MARKER).is_file():
+            raise ConfigError(
+                f"{out} is not empty and is not a run directory made by groundstation simulate: "
+                "refusing to use it (nothing deleted); give a new or empty directory"
+            )
+        if not force:
+            raise ConfigError(f"{out} is a previous run (use --force to replace it)")
+        if out.is_symlink():
+            raise ConfigError(f"{out} is a symbolic link: refusing to replace it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / RUN_MARKER).write_text("made by groundstation simulate; --force may replace it\n")
+
+
 def run(args: argparse.Namespace) -> int:
     from groundstation.report import write_report
 
@@ -505,11 +536,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0.1 <= args.speedup <= 100:
         raise ConfigError(f"--speedup {args.speedup}: 0.1 to 100")
     out: Path = args.out
-    if out.exists() and any(out.iterdir()):
-        if not args.force:
-            raise ConfigError(f"{out} is not empty (use --force to replace it)")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_run_dir(out, args.force)
     spec = SimulationSpec(
         drones=args.drones,
         area=args.area,
