@@ -30,9 +30,9 @@ from companion.control import (
     OwnState,
     Reference,
     Snapshot,
-    VehicleLimits,
 )
 from companion.control.tasks.base import smoothstep, tie_break_direction_rad
+from companion.motion import VelocityEnvelope
 
 
 def snapshot(n_neighbours: int, seed: int = 1) -> Snapshot:
@@ -56,7 +56,7 @@ def snapshot(n_neighbours: int, seed: int = 1) -> Snapshot:
     if n_neighbours == 2:  # the paper's case: the third drone is outside sigma_CA
         neighbours[1] = Neighbour(3, 140.0, 80.0, 20.0, 0.0, -4.0, 0.0)
     ref = Reference(101.0, 40.5, 20.0, 5.0, 0.0, 0.0)
-    return Snapshot(12.5, 1, own, Objective.track(ref), tuple(neighbours), None, VehicleLimits())
+    return Snapshot(12.5, 1, own, Objective.track(ref), tuple(neighbours), None, VelocityEnvelope())
 
 
 def plain_step(snap: Snapshot, params: ControllerParams) -> np.ndarray:
@@ -119,23 +119,23 @@ def plain_step(snap: Snapshot, params: ControllerParams) -> np.ndarray:
         contributions.append(a * x)
         stacked = np.vstack([stacked, jac])
     # priority-keeping saturation
-    lim = snap.limits
+    lim = snap.envelope
     u = np.zeros(4)
     for d in contributions:
         alpha = 1.0
         a2 = d[0] ** 2 + d[1] ** 2
         if a2 > 0:
             b = u[0] * d[0] + u[1] * d[1]
-            c = min(u[0] ** 2 + u[1] ** 2 - lim.vxy_max_m_s**2, 0.0)
+            c = min(u[0] ** 2 + u[1] ** 2 - lim.max_horizontal_m_s**2, 0.0)
             alpha = min(alpha, (-b + math.sqrt(b * b - a2 * c)) / a2)
         if d[2] > 0:
-            alpha = min(alpha, (lim.vz_up_max_m_s - u[2]) / d[2])
+            alpha = min(alpha, (lim.max_up_m_s - u[2]) / d[2])
         elif d[2] < 0:
-            alpha = min(alpha, (-lim.vz_down_max_m_s - u[2]) / d[2])
+            alpha = min(alpha, (-lim.max_down_m_s - u[2]) / d[2])
         if d[3] > 0:
-            alpha = min(alpha, (lim.omega_max_rad_s - u[3]) / d[3])
+            alpha = min(alpha, (lim.max_yaw_rate_rad_s - u[3]) / d[3])
         elif d[3] < 0:
-            alpha = min(alpha, (-lim.omega_max_rad_s - u[3]) / d[3])
+            alpha = min(alpha, (-lim.max_yaw_rate_rad_s - u[3]) / d[3])
         u = u + max(alpha, 0.0) * d
     return u
 

@@ -38,7 +38,6 @@ from companion.control import (
     OwnState,
     PolygonArea,
     Snapshot,
-    VehicleLimits,
 )
 from companion.flightlog import FlightLog
 from companion.mission.machine import step as mission_step
@@ -61,8 +60,7 @@ from companion.perception.detector import (
     Detector,
     SimulatedDetector,
 )
-from companion.vehicle import LinkState, VehicleAdapter, VehicleConfig
-from companion.vehicle import VelocityCommand as SetpointCommand
+from companion.vehicle import LinkState, VehicleAdapter, VehicleConfig, VelocityEnu
 from companion.vehicle.autopilot import Autopilot, FlightMode
 from swarmcore.bus import Bus
 from swarmcore.errors import ConfigError, SwarmError
@@ -148,7 +146,6 @@ class Agent:
         self.fence = geofence_for(plan, self.sysid, keep_in)
         self.mission_config = mission_config(config, plan, keep_in)
         self.controller = Controller(ControllerParams(sigma_ca_m=params.sigma_ca_m))
-        self.limits = VehicleLimits()
         self.detector: Detector = NoDetector()
         if config.scenario is not None:
             scenario = DetectionScenario.from_file(config.scenario)
@@ -177,6 +174,7 @@ class Agent:
                 signing_key=config.signing_key(),
                 tlog_path=config.log_dir / f"drone{self.sysid}.tlog",
                 setpoint_rate_hz=config.control_rate_hz,
+                envelope=config.envelope,
             )
         )
         self.comms: DroneComms | None = None
@@ -325,7 +323,7 @@ class Agent:
         self._watch_control(t_s, vstate.mode, vstate.in_air, output)
 
         control: ControlOutput | None = None
-        sent: SetpointCommand | None = None
+        sent: VelocityEnu | None = None
         if own is not None and output.objective is not None and self.granted:
             neighbours = tuple(
                 Neighbour(p.sender, p.x_m, p.y_m, p.z_m, p.vx_m_s, p.vy_m_s, p.vz_m_s)
@@ -333,11 +331,17 @@ class Agent:
             )
             control = self.controller.step(
                 Snapshot(
-                    t_s, self.sysid, own, output.objective, neighbours, self.fence, self.limits
+                    t_s,
+                    self.sysid,
+                    own,
+                    output.objective,
+                    neighbours,
+                    self.fence,
+                    self.config.envelope,
                 )
             )
             c = control.command
-            sent = self.vehicle.submit(SetpointCommand(c.vx_m_s, c.vy_m_s, c.vz_m_s, c.omega_rad_s))
+            sent = self.vehicle.submit(c)
             self.counters.setpoints += 1
 
         pointing = self._camera(own, output)
@@ -550,7 +554,7 @@ class Agent:
         battery: float | None,
         output: MissionOutput,
         control: ControlOutput | None,
-        sent: SetpointCommand | None,
+        sent: VelocityEnu | None,
         peers: dict[int, DroneState],
         pointing: CameraPointing | None,
         compute_ms: float,

@@ -8,6 +8,11 @@
     scenario: null                     # simulated detector scenario (simulation only)
     wait_for_start: false              # true: wait for a MissionStart from the ground station
     control_rate_hz: 20
+    envelope:                          # the vehicle's velocity envelope (companion.motion)
+      max_horizontal_m_s: 8.0
+      max_up_m_s: 2.5
+      max_down_m_s: 1.5
+      max_yaw_rate_rad_s: 1.0
     mission:                           # overrides of companion.mission.types.MissionConfig
       identify_hold_s: 10
     bus:                               # zenoh (swarmcore.bus.BusConfig); default: loopback only
@@ -28,6 +33,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from companion.motion import VelocityEnvelope
 from swarmcore.bus import BusConfig
 from swarmcore.errors import ConfigError, one_line
 from swarmcore.linkspec import parse_link
@@ -73,6 +79,11 @@ class AgentConfig(BaseModel):
     )
     detector_seed: int | None = Field(default=None, description="simulated detector seed")
     exit_when_landed: bool = Field(default=True, description="stop the agent after landing")
+    envelope: VelocityEnvelope = Field(
+        default_factory=VelocityEnvelope,
+        description="the vehicle's velocity envelope (m/s, rad/s): the controller saturates "
+        "against it with its priorities; keep it inside the autopilot's own limits",
+    )
     bus: BusConfig = Field(default_factory=BusConfig)
     mission: dict[str, float | int | bool] = Field(
         default_factory=dict,

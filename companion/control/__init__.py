@@ -5,7 +5,7 @@ Use:
     ctl = Controller()
     out = ctl.step(Snapshot(t_s, drone_id, OwnState(x, y, z, yaw, vx, vy, vz),
                             Objective.track(Reference(wx, wy, wz, wvx, wvy, wvz)), neighbours))
-    out.command  # VelocityCommand (ENU m/s, rad/s), within snapshot.limits, always finite
+    out.command  # companion.motion.VelocityEnu, within snapshot.envelope, always finite
 See docs/controller.md.
 """
 
@@ -22,7 +22,6 @@ from companion.control.params import Composition, ControllerParams
 from companion.control.references import orbit_reference
 from companion.control.safety import pair_separation_bound_m
 from companion.control.types import (
-    ZERO_COMMAND,
     ControlMode,
     ControlOutput,
     Diagnostics,
@@ -34,12 +33,9 @@ from companion.control.types import (
     Snapshot,
     Target,
     TaskReport,
-    VehicleLimits,
-    VelocityCommand,
 )
 
 __all__ = [
-    "ZERO_COMMAND",
     "CameraView",
     "Composition",
     "ControlConfigError",
@@ -60,8 +56,6 @@ __all__ = [
     "Snapshot",
     "Target",
     "TaskReport",
-    "VehicleLimits",
-    "VelocityCommand",
     "control_step",
     "default_ring_radius_m",
     "orbit_reference",

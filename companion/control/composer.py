@@ -29,7 +29,8 @@ from typing import NamedTuple
 
 from companion.control.params import Composition
 from companion.control.tasks.base import TaskTerm
-from companion.control.types import Vec4, VehicleLimits
+from companion.control.types import Vec4
+from companion.motion import VelocityEnu, VelocityEnvelope
 
 ZERO_ROW_NORM = 1e-12
 DEPENDENT_PIVOT = 1e-9
@@ -183,13 +184,13 @@ def compose(
     return Composed(contributions, pivots)
 
 
-def _max_step(u: list[float], d: list[float], limits: VehicleLimits) -> float:
-    """Largest alpha in [0, 1] with u + alpha d within the limits (u itself is within them)."""
+def _max_step(u: list[float], d: list[float], envelope: VelocityEnvelope) -> float:
+    """Largest alpha in [0, 1] with u + alpha d within the envelope (u itself is within it)."""
     alpha = 1.0
     # horizontal speed: |u_xy + alpha d_xy| <= V
     a2 = d[0] * d[0] + d[1] * d[1]
     if a2 > 0.0:
-        v = limits.vxy_max_m_s
+        v = envelope.max_horizontal_m_s
         b = u[0] * d[0] + u[1] * d[1]
         c = u[0] * u[0] + u[1] * u[1] - v * v
         if c > 0.0:
@@ -197,44 +198,35 @@ def _max_step(u: list[float], d: list[float], limits: VehicleLimits) -> float:
         disc = b * b - a2 * c
         alpha = min(alpha, (-b + math.sqrt(disc)) / a2)
     if d[2] > 0.0:
-        alpha = min(alpha, (limits.vz_up_max_m_s - u[2]) / d[2])
+        alpha = min(alpha, (envelope.max_up_m_s - u[2]) / d[2])
     elif d[2] < 0.0:
-        alpha = min(alpha, (-limits.vz_down_max_m_s - u[2]) / d[2])
+        alpha = min(alpha, (-envelope.max_down_m_s - u[2]) / d[2])
     if d[3] > 0.0:
-        alpha = min(alpha, (limits.omega_max_rad_s - u[3]) / d[3])
+        alpha = min(alpha, (envelope.max_yaw_rate_rad_s - u[3]) / d[3])
     elif d[3] < 0.0:
-        alpha = min(alpha, (-limits.omega_max_rad_s - u[3]) / d[3])
+        alpha = min(alpha, (-envelope.max_yaw_rate_rad_s - u[3]) / d[3])
     return max(0.0, alpha)
 
 
 def saturate(
-    contributions: Sequence[Sequence[float]], limits: VehicleLimits
+    contributions: Sequence[Sequence[float]], envelope: VelocityEnvelope
 ) -> tuple[Vec4, list[float]]:
     """Sum the contributions highest first, each scaled by the largest factor in [0, 1] that keeps
-    the running sum within the limits: the lowest tasks are scaled first, a higher task is scaled
+    the running sum within the envelope: the lowest tasks are scaled first, a higher task is scaled
     only if it alone would break a limit, and each contribution keeps its direction (so a lower
     task still acts only in the null space of the ones above). Returns u and the scale factors.
+    The result lies inside the envelope (`VelocityEnvelope.clamp` guards against rounding).
     """
     u = [0.0, 0.0, 0.0, 0.0]
     scales: list[float] = []
     for d in contributions:
-        alpha = _max_step(u, list(d), limits)
+        alpha = _max_step(u, list(d), envelope)
         if alpha > 0.0:
             u[0] += alpha * d[0]
             u[1] += alpha * d[1]
             u[2] += alpha * d[2]
             u[3] += alpha * d[3]
         scales.append(alpha)
-    return clamp_to_limits((u[0], u[1], u[2], u[3]), limits), scales
-
-
-def clamp_to_limits(u: Vec4, limits: VehicleLimits) -> Vec4:
-    """The last guard against rounding: never a setpoint above the vehicle limits."""
-    vx, vy, vz, om = u
-    speed = math.hypot(vx, vy)
-    if speed > limits.vxy_max_m_s:
-        s = limits.vxy_max_m_s / speed
-        vx, vy = vx * s, vy * s
-    vz = min(limits.vz_up_max_m_s, max(-limits.vz_down_max_m_s, vz))
-    om = min(limits.omega_max_rad_s, max(-limits.omega_max_rad_s, om))
-    return (vx, vy, vz, om)
+    if not all(math.isfinite(v) for v in u):
+        return (u[0], u[1], u[2], u[3]), scales  # the caller turns this into a fault
+    return envelope.clamp(VelocityEnu(u[0], u[1], u[2], u[3])).as_tuple(), scales

@@ -15,14 +15,8 @@ from dataclasses import dataclass
 from companion.control.composer import compose, saturate
 from companion.control.params import ControllerParams
 from companion.control.supervisor import NonFiniteInput, build_stack
-from companion.control.types import (
-    ZERO_COMMAND,
-    ControlOutput,
-    Diagnostics,
-    Snapshot,
-    TaskReport,
-    VelocityCommand,
-)
+from companion.control.types import ControlOutput, Diagnostics, Snapshot, TaskReport
+from companion.motion import ZERO_VELOCITY, VelocityEnu
 
 logger = logging.getLogger(__name__)
 
@@ -50,13 +44,14 @@ def _fault(
         t_s=snap.t_s,
         mode=snap.objective.mode,
         tasks=(),
-        command=ZERO_COMMAND,
+        command=ZERO_VELOCITY,
         saturated=False,
         collision_ids=(),
         faults=(reason,),
         fault_count=count,
     )
-    return ControlOutput(ZERO_COMMAND, None, diagnostics), ControllerState(state.engaged_ids, count)
+    output = ControlOutput(ZERO_VELOCITY, None, diagnostics)
+    return output, ControllerState(state.engaged_ids, count)
 
 
 def control_step(
@@ -71,7 +66,7 @@ def control_step(
         p = (own.x_m, own.y_m, own.z_m, own.yaw_rad)
         terms = [task.term(p) for task in stack.tasks]
         composed = compose(terms, params.composition, params.damping_threshold)
-        u, scales = saturate(composed.contributions, snap.limits)
+        u, scales = saturate(composed.contributions, snap.envelope)
         if not math.isfinite(u[0] + u[1] + u[2] + u[3]):
             return _fault(snap, state, "non-finite output")
     except NonFiniteInput as exc:
@@ -79,7 +74,7 @@ def control_step(
     except Exception as exc:  # the control loop must not die on a bad tick
         logger.exception("drone %d: controller failed at t=%.3f s", snap.drone_id, snap.t_s)
         return _fault(snap, state, f"internal error: {type(exc).__name__}: {exc}")
-    command = VelocityCommand(u[0], u[1], u[2], u[3])
+    command = VelocityEnu(u[0], u[1], u[2], u[3])
     reports = tuple(
         TaskReport(term.name, len(term.jacobian), term.error, term.activation, scale)
         for term, scale in zip(terms, scales, strict=True)

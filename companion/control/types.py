@@ -9,7 +9,7 @@ counter-clockwise from +x (east), radians.
 Per-tick records (`OwnState`, `Neighbour`, `Reference`, `Snapshot`) are not validated when built
 (that would cost time every tick); the controller checks them for finiteness and answers a
 non-finite input with a zero command and a counted fault. Configuration-like records
-(`Target`, `RingSpec`, `Objective`, `VehicleLimits`) are validated when built and raise
+(`Target`, `RingSpec`, `Objective`) are validated when built and raise
 `ControlConfigError`.
 """
 
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from companion.control.errors import ControlConfigError
 from companion.control.fence import Geofence
+from companion.motion import DEFAULT_ENVELOPE, VelocityEnu, VelocityEnvelope
 
 
 def _require_finite(what: str, values: tuple[float, ...]) -> None:
@@ -190,22 +191,6 @@ class Objective:
 
 
 @dataclass(frozen=True, slots=True)
-class VehicleLimits:
-    """The largest command the vehicle may be sent. Horizontal speed is limited as a norm."""
-
-    vxy_max_m_s: float = 8.0
-    vz_up_max_m_s: float = 3.0
-    vz_down_max_m_s: float = 2.0
-    omega_max_rad_s: float = 1.0
-
-    def __post_init__(self) -> None:
-        values = (self.vxy_max_m_s, self.vz_up_max_m_s, self.vz_down_max_m_s, self.omega_max_rad_s)
-        _require_finite("VehicleLimits", values)
-        if min(values) <= 0.0:
-            raise ControlConfigError("VehicleLimits", f"every limit must be > 0, got {values}")
-
-
-@dataclass(frozen=True, slots=True)
 class Snapshot:
     """Everything one control tick needs, computed once per tick by the caller."""
 
@@ -215,26 +200,7 @@ class Snapshot:
     objective: Objective
     neighbours: tuple[Neighbour, ...] = ()
     fence: Geofence | None = None
-    limits: VehicleLimits = VehicleLimits()
-
-
-@dataclass(frozen=True, slots=True)
-class VelocityCommand:
-    """u = [vx, vy, vz, omega]: ENU velocity (m/s) and yaw rate about up (rad/s, CCW positive).
-
-    For MAVLink use `swarmcore.frames.command_enu_to_ned(*cmd.as_tuple())`.
-    """
-
-    vx_m_s: float
-    vy_m_s: float
-    vz_m_s: float
-    omega_rad_s: float
-
-    def as_tuple(self) -> Vec4:
-        return (self.vx_m_s, self.vy_m_s, self.vz_m_s, self.omega_rad_s)
-
-
-ZERO_COMMAND = VelocityCommand(0.0, 0.0, 0.0, 0.0)
+    envelope: VelocityEnvelope = DEFAULT_ENVELOPE
 
 
 @dataclass(frozen=True, slots=True)
@@ -259,7 +225,7 @@ class Diagnostics:
     t_s: float
     mode: ControlMode
     tasks: tuple[TaskReport, ...]
-    command: VelocityCommand
+    command: VelocityEnu
     saturated: bool
     collision_ids: tuple[int, ...]
     faults: tuple[str, ...]
@@ -274,6 +240,6 @@ class ControlOutput:
     target in ORBIT and RING, None in the other modes (camera along the heading, as in the paper).
     """
 
-    command: VelocityCommand
+    command: VelocityEnu
     gimbal_pitch_rad: float | None
     diagnostics: Diagnostics

@@ -1,10 +1,11 @@
 """The MAVLink adapter: telemetry in, commands, the setpoint streamer.
 
-    from companion.vehicle import VehicleAdapter, VehicleConfig, VelocityCommand
+    from companion.vehicle import VehicleAdapter, VehicleConfig, VelocityEnu
 
 See `companion.vehicle.adapter` for a usage example and docs/vehicle.md for the rules it follows.
 """
 
+from companion.motion import VelocityEnu, VelocityEnvelope
 from companion.vehicle.adapter import (
     NotConfirmed,
     StateTimeout,
@@ -15,7 +16,7 @@ from companion.vehicle.adapter import (
 from companion.vehicle.autopilot import Autopilot, FlightMode
 from companion.vehicle.commands import CommandAck, CommandClient, CommandPolicy
 from companion.vehicle.linkwatch import LinkState
-from companion.vehicle.setpoints import SetpointLimits, SetpointStreamer, VelocityCommand
+from companion.vehicle.setpoints import SetpointStreamer
 from companion.vehicle.telemetry import LandedState, Readiness, VehicleState
 from companion.vehicle.tlog import TlogWriter
 from companion.vehicle.vclock import VehicleClock
@@ -30,7 +31,6 @@ __all__ = [
     "LinkState",
     "NotConfirmed",
     "Readiness",
-    "SetpointLimits",
     "SetpointStreamer",
     "StateTimeout",
     "TlogWriter",
@@ -39,5 +39,6 @@ __all__ = [
     "VehicleConfig",
     "VehicleNotReady",
     "VehicleState",
-    "VelocityCommand",
+    "VelocityEnu",
+    "VelocityEnvelope",
 ]

@@ -1,6 +1,6 @@
 """The MAVLink vehicle adapter: one object per drone between the agent and its autopilot.
 
-    from companion.vehicle import VehicleAdapter, VehicleConfig, VelocityCommand
+    from companion.vehicle import VehicleAdapter, VehicleConfig, VelocityEnu
     from swarmcore.geodesy import GeoPoint
 
     config = VehicleConfig(link="udpin:127.0.0.1:14540", vehicle_system_id=1,
@@ -13,7 +13,7 @@
         await vehicle.start_offboard()       # neutral stream first, then OFFBOARD / GUIDED
         for each control tick:
             state = vehicle.state()          # mission ENU frame
-            vehicle.submit(VelocityCommand(1.0, 0.0, 0.0, 0.0))
+            vehicle.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
         await vehicle.rtl(); await vehicle.wait_landed(120); await vehicle.disarm()
 
 `await vehicle.run()` does the same with a TaskGroup of its own (until cancelled).
@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
+from companion.motion import VelocityEnu, VelocityEnvelope
 from companion.vehicle.autopilot import (
     MAV_CMD_DO_SET_MODE,
     Autopilot,
@@ -44,7 +45,7 @@ from companion.vehicle.autopilot import (
 )
 from companion.vehicle.commands import CommandAck, CommandClient, CommandPolicy
 from companion.vehicle.linkwatch import LinkState, LinkWatch
-from companion.vehicle.setpoints import SetpointLimits, SetpointStreamer, VelocityCommand
+from companion.vehicle.setpoints import SetpointStreamer
 from companion.vehicle.telemetry import Readiness, TelemetryTracker, VehicleState
 from companion.vehicle.tlog import TlogWriter
 from companion.vehicle.vclock import VehicleClock
@@ -122,7 +123,7 @@ class VehicleConfig:
     signing_key: bytes | None = None
     signing_link_id: int = 1
     tlog_path: Path | None = None
-    limits: SetpointLimits = field(default_factory=SetpointLimits)
+    envelope: VelocityEnvelope = field(default_factory=VelocityEnvelope)
     setpoint_rate_hz: float = 20.0
     setpoint_stale_after_s: float = 0.25
     heartbeat_period_s: float = 1.0
@@ -161,7 +162,7 @@ class VehicleAdapter:
                                       config.vehicle_component_id, own_system=own_sys,
                                       policy=config.command_policy)
         self.streamer = SetpointStreamer(
-            self._send, self.clock, config.limits, config.vehicle_system_id,
+            self._send, self.clock, config.envelope, config.vehicle_system_id,
             config.vehicle_component_id, rate_hz=config.setpoint_rate_hz,
             stale_after_s=config.setpoint_stale_after_s, time_boot_ms=self.clock.time_boot_ms,
         )
@@ -544,7 +545,7 @@ class VehicleAdapter:
         self.streamer.neutral_for(cfg.neutral_handover_s)
         return ack
 
-    def submit(self, command: VelocityCommand) -> VelocityCommand:
+    def submit(self, command: VelocityEnu) -> VelocityEnu:
         """The control tick's command (mission ENU); returns what will be sent (clamped)."""
         return self.streamer.submit(command)
 

@@ -1,9 +1,11 @@
 """The setpoint streamer: the only sender of SET_POSITION_TARGET_LOCAL_NED in the project.
 
-The controller's command u = [vx, vy, vz, omega] is in the mission ENU frame; it is checked
-(finite, else replaced by a zero-velocity command and counted), clamped to the vehicle's limits,
-turned into NED with `swarmcore.frames.command_enu_to_ned` and packed as a velocity + yaw-rate
-target (MAV_FRAME_LOCAL_NED, type_mask 1479), valid on PX4 OFFBOARD and ArduPilot GUIDED.
+The controller's command u = [vx, vy, vz, omega] (`companion.motion.VelocityEnu`, mission ENU
+frame) is checked (finite, else replaced by a zero-velocity command and counted), clamped to the
+vehicle's `VelocityEnvelope` only as the last guard (the controller has saturated it against the
+same envelope with its priorities, so a command inside is never altered), turned into NED with
+`swarmcore.frames.command_enu_to_ned` and packed as a velocity + yaw-rate target
+(MAV_FRAME_LOCAL_NED, type_mask 1479), valid on PX4 OFFBOARD and ArduPilot GUIDED.
 
 Streaming follows the autopilot rules (DESIGN.md):
 
@@ -24,6 +26,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from companion.motion import ZERO_VELOCITY, VelocityEnu, VelocityEnvelope
 from swarmcore.clock import Clock
 from swarmcore.frames import command_enu_to_ned
 from swarmcore.logsetup import RateLimitedLog
@@ -36,46 +39,15 @@ MAV_FRAME_LOCAL_NED = 1
 TYPE_MASK_VELOCITY_YAW_RATE = 1479
 
 
-@dataclass(frozen=True, slots=True)
-class SetpointLimits:
-    """The vehicle's velocity envelope; every setpoint sent lies inside it."""
-
-    max_horizontal_m_s: float = 5.0
-    max_up_m_s: float = 2.5
-    max_down_m_s: float = 1.5
-    max_yaw_rate_rad_s: float = math.radians(90.0)
-
-    def __post_init__(self) -> None:
-        for name in ("max_horizontal_m_s", "max_up_m_s", "max_down_m_s", "max_yaw_rate_rad_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a positive finite number, got {value}")
-
-
-@dataclass(frozen=True, slots=True)
-class VelocityCommand:
-    """The controller's output in the mission ENU frame: velocities (m/s) and yaw rate (rad/s,
-    counter-clockwise seen from above)."""
-
-    vx_m_s: float = 0.0
-    vy_m_s: float = 0.0
-    vz_m_s: float = 0.0
-    omega_rad_s: float = 0.0
-
-    def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.vx_m_s, self.vy_m_s, self.vz_m_s,
-                                               self.omega_rad_s))
-
-
-NEUTRAL = VelocityCommand()
+NEUTRAL = ZERO_VELOCITY
 
 
 @dataclass(frozen=True, slots=True)
 class Sanitized:
     """A command made safe to send: `rejected` if it was not finite (then it is NEUTRAL),
-    `clamped` if any component was cut to the limits."""
+    `clamped` if it lay outside the envelope and was cut to it."""
 
-    command: VelocityCommand
+    command: VelocityEnu
     rejected: bool = False
     clamped: bool = False
 
@@ -87,28 +59,20 @@ def _as_float(value: object) -> float:
         return math.nan
 
 
-def sanitize(command: VelocityCommand, limits: SetpointLimits) -> Sanitized:
-    """The command checked finite and clamped inside `limits` (direction kept horizontally)."""
-    vx = _as_float(command.vx_m_s)
-    vy = _as_float(command.vy_m_s)
-    vz = _as_float(command.vz_m_s)
-    omega = _as_float(command.omega_rad_s)
-    if not all(math.isfinite(v) for v in (vx, vy, vz, omega)):
+def sanitize(command: VelocityEnu, envelope: VelocityEnvelope) -> Sanitized:
+    """The command checked finite and clamped inside `envelope`; a command inside the envelope is
+    returned as it is."""
+    values = VelocityEnu(*(_as_float(v) for v in (command.vx_m_s, command.vy_m_s,
+                                                   command.vz_m_s, command.omega_rad_s)))
+    if not values.is_finite():
         return Sanitized(NEUTRAL, rejected=True)
-    clamped = False
-    speed = math.hypot(vx, vy)
-    if speed > limits.max_horizontal_m_s:
-        scale = limits.max_horizontal_m_s / speed
-        vx, vy = vx * scale, vy * scale
-        clamped = True
-    vz_c = min(max(vz, -limits.max_down_m_s), limits.max_up_m_s)
-    om_c = min(max(omega, -limits.max_yaw_rate_rad_s), limits.max_yaw_rate_rad_s)
-    clamped = clamped or vz_c != vz or om_c != omega
-    return Sanitized(VelocityCommand(vx, vy, vz_c, om_c), clamped=clamped)
+    if envelope.contains(values):
+        return Sanitized(values)
+    return Sanitized(envelope.clamp(values), clamped=True)
 
 
 def pack_setpoint(
-    command: VelocityCommand, target_system: int, target_component: int, time_boot_ms: int
+    command: VelocityEnu, target_system: int, target_component: int, time_boot_ms: int
 ) -> MAVLinkMessage:
     """SET_POSITION_TARGET_LOCAL_NED for an already sanitized ENU command."""
     if not command.is_finite():
@@ -142,7 +106,7 @@ class SetpointStreamer:
         self,
         send: Callable[[MAVLinkMessage], None],
         clock: Clock,
-        limits: SetpointLimits,
+        envelope: VelocityEnvelope,
         target_system: int,
         target_component: int = 1,
         *,
@@ -156,13 +120,13 @@ class SetpointStreamer:
             raise ValueError(f"stale_after_s must be positive, got {stale_after_s}")
         self._send = send
         self._clock = clock
-        self.limits = limits
+        self.envelope = envelope
         self.target_system = target_system
         self.target_component = target_component
         self.period_s = 1.0 / rate_hz
         self.stale_after_s = stale_after_s
         self._time_boot_ms = time_boot_ms or (lambda: int(clock.now_s() * 1000.0))
-        self._command: VelocityCommand | None = None
+        self._command: VelocityEnu | None = None
         self._command_s = -math.inf
         self._neutral_until_s = -math.inf
         self._was_streaming = False
@@ -170,10 +134,10 @@ class SetpointStreamer:
         self._bad_log = RateLimitedLog(logger)
 
     # -- fed by the control tick -------------------------------------------------------------
-    def submit(self, command: VelocityCommand) -> VelocityCommand:
+    def submit(self, command: VelocityEnu) -> VelocityEnu:
         """The controller's latest command; returns what will actually be sent."""
         now_s = self._clock.now_s()
-        result = sanitize(command, self.limits)
+        result = sanitize(command, self.envelope)
         self.stats.submitted += 1
         if result.rejected:
             self.stats.rejected_non_finite += 1
@@ -201,7 +165,7 @@ class SetpointStreamer:
         self._was_streaming = False
 
     # -- the decision, a pure function of the clock -------------------------------------------
-    def due(self, now_s: float) -> VelocityCommand | None:
+    def due(self, now_s: float) -> VelocityEnu | None:
         """What to send at `now_s`: the fresh command, NEUTRAL inside a neutral window, or None."""
         if self._command is not None and now_s - self._command_s <= self.stale_after_s:
             return self._command

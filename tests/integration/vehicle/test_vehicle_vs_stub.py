@@ -27,7 +27,7 @@ from companion.vehicle import (
     VehicleAdapter,
     VehicleConfig,
     VehicleNotReady,
-    VelocityCommand,
+    VelocityEnu,
 )
 from swarmcore.errors import CommandRejected, CommandTimeout
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
@@ -64,7 +64,7 @@ def config_for(port: int, tmp_path: Path) -> VehicleConfig:
                          tlog_path=tmp_path / "flight.tlog")
 
 
-async def fly(vehicle: VehicleAdapter, command: VelocityCommand, duration_s: float) -> None:
+async def fly(vehicle: VehicleAdapter, command: VelocityEnu, duration_s: float) -> None:
     """A control tick at 20 Hz of vehicle time for `duration_s` vehicle seconds."""
     t0 = vehicle.clock.now_s()
     while vehicle.clock.now_s() - t0 < duration_s:
@@ -100,7 +100,7 @@ async def test_flight_takeoff_velocity_rtl_land(
         assert vehicle.state().mode is FlightMode.OFFBOARD
 
         start = vehicle.state()
-        await fly(vehicle, VelocityCommand(0.0, 2.0, 0.0, 0.0), 6.0)  # 2 m/s north, 6 s
+        await fly(vehicle, VelocityEnu(0.0, 2.0, 0.0, 0.0), 6.0)  # 2 m/s north, 6 s
         end = vehicle.state()
         assert end.mode is FlightMode.OFFBOARD
         moved_n = end.y_m - start.y_m
@@ -109,7 +109,7 @@ async def test_flight_takeoff_velocity_rtl_land(
         assert abs(end.z_m - start.z_m) < 1.0
         assert end.vy_m_s == pytest.approx(2.0, abs=0.4)
 
-        await fly(vehicle, VelocityCommand(-1.5, 0.0, 0.0, 0.3), 3.0)  # west, turning left
+        await fly(vehicle, VelocityEnu(-1.5, 0.0, 0.0, 0.3), 3.0)  # west, turning left
         turned = vehicle.state()
         assert turned.x_m < end.x_m - 2.5
         assert vehicle.streamer.stats.rejected_non_finite == 0
@@ -152,7 +152,7 @@ async def test_link_cut_mid_flight_and_restored(
         await vehicle.takeoff(8.0)
         await vehicle.wait_altitude(8.0, 60.0)
         await vehicle.start_offboard()
-        await fly(vehicle, VelocityCommand(1.0, 0.0, 0.0, 0.0), 1.0)
+        await fly(vehicle, VelocityEnu(1.0, 0.0, 0.0, 0.0), 1.0)
 
         os.kill(proc.pid, signal.SIGSTOP)  # the vehicle link goes silent mid-flight
         try:
@@ -251,7 +251,7 @@ async def test_controller_stall_stops_the_stream_and_the_autopilot_failsafe_acts
         await vehicle.takeoff(8.0)
         await vehicle.wait_altitude(8.0, 60.0)
         await vehicle.start_offboard()
-        await fly(vehicle, VelocityCommand(2.0, 0.0, 0.0, 0.0), 3.0)
+        await fly(vehicle, VelocityEnu(2.0, 0.0, 0.0, 0.0), 3.0)
         assert vehicle.state().vx_m_s == pytest.approx(2.0, abs=0.4)
         # The controller hangs: no more submits. The streamer must go quiet by itself...
         stalled_s = vehicle.clock.now_s()
@@ -296,7 +296,7 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
         try:
             t0 = vehicle.clock.now_s()
             while vehicle.clock.now_s() - t0 < 4.0:  # 2 m/s east while the link is sprayed
-                vehicle.submit(VelocityCommand(2.0, 0.0, 0.0, 0.0))
+                vehicle.submit(VelocityEnu(2.0, 0.0, 0.0, 0.0))
                 for _ in range(5):
                     if rng.random() < 0.5:
                         junk = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80)))

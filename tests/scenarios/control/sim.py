@@ -23,8 +23,8 @@ from companion.control import (
     Objective,
     OwnState,
     Snapshot,
-    VehicleLimits,
 )
+from companion.motion import VelocityEnvelope
 
 
 @dataclass
@@ -80,11 +80,11 @@ def simulate(
     dt_s: float = 0.05,
     tau_s: float = 0.0,
     delay_ticks: int = 0,
-    limits: VehicleLimits | None = None,
+    limits: VelocityEnvelope | None = None,
     fence: Geofence | None = None,
     controllers: list[Controller] | None = None,
 ) -> History:
-    limits = limits or VehicleLimits()
+    limits = limits or VelocityEnvelope()
     controllers = controllers or [Controller() for _ in bodies]
     history = History()
     past: list[list[Neighbour]] = []
@@ -113,14 +113,14 @@ def simulate(
 
 
 def _advance(
-    body: Body, out: ControlOutput, dt_s: float, tau_s: float, limits: VehicleLimits
+    body: Body, out: ControlOutput, dt_s: float, tau_s: float, limits: VelocityEnvelope
 ) -> None:
     vx, vy, vz, omega = out.command.as_tuple()
     speed = math.hypot(vx, vy)
-    if speed > limits.vxy_max_m_s:
-        vx, vy = vx * limits.vxy_max_m_s / speed, vy * limits.vxy_max_m_s / speed
-    vz = min(limits.vz_up_max_m_s, max(-limits.vz_down_max_m_s, vz))
-    omega = min(limits.omega_max_rad_s, max(-limits.omega_max_rad_s, omega))
+    if speed > limits.max_horizontal_m_s:
+        vx, vy = vx * limits.max_horizontal_m_s / speed, vy * limits.max_horizontal_m_s / speed
+    vz = min(limits.max_up_m_s, max(-limits.max_down_m_s, vz))
+    omega = min(limits.max_yaw_rate_rad_s, max(-limits.max_yaw_rate_rad_s, omega))
     if tau_s > 0.0:
         g = min(1.0, dt_s / tau_s)
         body.vx_m_s += g * (vx - body.vx_m_s)

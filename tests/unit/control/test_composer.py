@@ -12,7 +12,10 @@ from hypothesis import strategies as st
 from companion.control.composer import compose, saturate
 from companion.control.params import Composition
 from companion.control.tasks.base import TaskTerm
-from companion.control.types import Vec4, VehicleLimits
+from companion.control.types import (
+    Vec4,
+)
+from companion.motion import VelocityEnvelope
 
 EPS = 0.1  # the default damping threshold
 unit = st.floats(-1.0, 1.0)
@@ -170,7 +173,7 @@ def test_activation_scales_contribution_and_projector() -> None:
 
 
 limits_st = st.builds(
-    VehicleLimits,
+    VelocityEnvelope,
     st.floats(0.5, 10.0),
     st.floats(0.5, 4.0),
     st.floats(0.5, 4.0),
@@ -181,14 +184,14 @@ limits_st = st.builds(
 @settings(max_examples=200, deadline=None)
 @given(stacks(), limits_st, st.floats(1.0, 20.0))
 def test_saturation_keeps_limits_and_priority(
-    terms: list[TaskTerm], limits: VehicleLimits, gain: float
+    terms: list[TaskTerm], limits: VelocityEnvelope, gain: float
 ) -> None:
     terms = [t._replace(rate=tuple(gain * r for r in t.rate)) for t in terms]
     composed = compose(terms)
     u, scales = saturate(composed.contributions, limits)
-    assert math.hypot(u[0], u[1]) <= limits.vxy_max_m_s * (1 + 1e-12)
-    assert -limits.vz_down_max_m_s - 1e-12 <= u[2] <= limits.vz_up_max_m_s + 1e-12
-    assert abs(u[3]) <= limits.omega_max_rad_s + 1e-12
+    assert math.hypot(u[0], u[1]) <= limits.max_horizontal_m_s * (1 + 1e-12)
+    assert -limits.max_down_m_s - 1e-12 <= u[2] <= limits.max_up_m_s + 1e-12
+    assert abs(u[3]) <= limits.max_yaw_rate_rad_s + 1e-12
     assert all(0.0 <= s <= 1.0 for s in scales)
     scaled = [[s * c for c in d] for s, d in zip(scales, composed.contributions, strict=True)]
     for h, term in enumerate(terms):
@@ -203,7 +206,7 @@ def test_saturation_keeps_limits_and_priority(
 
 
 def test_saturation_scales_the_lowest_tasks_first() -> None:
-    limits = VehicleLimits(vxy_max_m_s=5.0, omega_max_rad_s=1.0)
+    limits = VelocityEnvelope(max_horizontal_m_s=5.0, max_yaw_rate_rad_s=1.0)
     contributions = [[3.0, 0.0, 0.0, 0.0], [0.0, 6.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.5]]
     u, scales = saturate(contributions, limits)
     assert scales[0] == 1.0
@@ -213,7 +216,7 @@ def test_saturation_scales_the_lowest_tasks_first() -> None:
 
 
 def test_saturation_of_the_top_task_keeps_its_direction_and_drops_the_rest() -> None:
-    limits = VehicleLimits(vxy_max_m_s=5.0)
+    limits = VelocityEnvelope(max_horizontal_m_s=5.0)
     u, scales = saturate([[6.0, 8.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]], limits)
     assert u == pytest.approx((3.0, 4.0, 0.0, 0.0))
     assert scales == pytest.approx([0.5, 0.0])

@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.control import (
-    ZERO_COMMAND,
     Composition,
     ControlConfigError,
     Controller,
@@ -24,12 +23,12 @@ from companion.control import (
     RingSpec,
     Snapshot,
     Target,
-    VehicleLimits,
     orbit_reference,
 )
+from companion.motion import ZERO_VELOCITY, VelocityEnvelope
 
 TARGET = Target(26.4166, 72.2725, 0.0)
-LIMITS = VehicleLimits()
+LIMITS = VelocityEnvelope()
 
 
 def snap(
@@ -44,12 +43,12 @@ def snap(
     return Snapshot(t_s, drone_id, own, objective, neighbours, fence, LIMITS)
 
 
-def within_limits(u: tuple[float, float, float, float], limits: VehicleLimits = LIMITS) -> bool:
+def within_limits(u: tuple[float, float, float, float], limits: VelocityEnvelope = LIMITS) -> bool:
     return (
         all(math.isfinite(c) for c in u)
-        and math.hypot(u[0], u[1]) <= limits.vxy_max_m_s + 1e-9
-        and -limits.vz_down_max_m_s - 1e-9 <= u[2] <= limits.vz_up_max_m_s + 1e-9
-        and abs(u[3]) <= limits.omega_max_rad_s + 1e-9
+        and math.hypot(u[0], u[1]) <= limits.max_horizontal_m_s + 1e-9
+        and -limits.max_down_m_s - 1e-9 <= u[2] <= limits.max_up_m_s + 1e-9
+        and abs(u[3]) <= limits.max_yaw_rate_rad_s + 1e-9
     )
 
 
@@ -78,7 +77,7 @@ def test_non_finite_input_gives_zero_command_and_a_counted_fault(bad: dict) -> N
     ctl = Controller()
     for expected_count in (1, 2):
         out = ctl.step(snap(**bad))
-        assert out.command == ZERO_COMMAND
+        assert out.command == ZERO_VELOCITY
         assert out.diagnostics.faults and out.diagnostics.faults[0].startswith("non-finite input")
         assert out.diagnostics.fault_count == expected_count == ctl.fault_count
     # a good tick afterwards works and keeps the count
@@ -98,7 +97,7 @@ def test_an_internal_error_gives_zero_command_and_a_fault(monkeypatch: pytest.Mo
 
     monkeypatch.setattr(controller_module, "compose", broken)
     out = Controller().step(snap(OwnState(0.0, 0.0, 20.0, 0.0), Objective.hold(5.0, 0.0, 20.0)))
-    assert out.command == ZERO_COMMAND
+    assert out.command == ZERO_VELOCITY
     assert "boom" in out.diagnostics.faults[0] and out.diagnostics.fault_count == 1
 
 
@@ -340,8 +339,8 @@ def test_configuration_is_validated() -> None:
         ControllerParams(sigma_ca_m=-1.0)
     with pytest.raises(ControlConfigError):
         ControllerParams(neighbour_radius_m=5.0)
-    with pytest.raises(ControlConfigError):
-        VehicleLimits(vxy_max_m_s=0.0)
+    with pytest.raises(ValueError, match="max_horizontal_m_s"):
+        VelocityEnvelope(max_horizontal_m_s=0.0)
     with pytest.raises(ControlConfigError):
         RingSpec(0.0, 20.0)
     with pytest.raises(ControlConfigError):

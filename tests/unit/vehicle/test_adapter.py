@@ -21,7 +21,7 @@ from companion.vehicle import (
     VehicleAdapter,
     VehicleConfig,
     VehicleNotReady,
-    VelocityCommand,
+    VelocityEnu,
 )
 from swarmcore.errors import CommandRejected, CommandTimeout, CommandUnsupported
 from swarmcore.geodesy import GeoPoint
@@ -136,7 +136,7 @@ async def test_px4_offboard_gets_a_neutral_stream_first_then_the_controller(px4:
     span_s = before[-1][0] - before[0][0]
     assert (len(before) - 1) / span_s > 2.0
     for _ in range(10):
-        a.submit(VelocityCommand(1.0, 0.0, 0.0, 0.0))  # east
+        a.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))  # east
         await a.clock.sleep(0.05)
     await a.wait_for(lambda: any(m.vy == 1.0 for _, m in v.seen.setpoints), 2.0, "setpoint")
     last = v.seen.setpoints[-1][1]

@@ -9,37 +9,36 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from companion.motion import VelocityEnu, VelocityEnvelope
 from companion.vehicle.setpoints import (
     NEUTRAL,
-    SetpointLimits,
     SetpointStreamer,
-    VelocityCommand,
     pack_setpoint,
     sanitize,
 )
 from swarmcore.clock import ManualClock
 from swarmcore.mavlink import MAVLinkMessage, encoder
 
-LIMITS = SetpointLimits(max_horizontal_m_s=5.0, max_up_m_s=2.0, max_down_m_s=1.0,
+LIMITS = VelocityEnvelope(max_horizontal_m_s=5.0, max_up_m_s=2.0, max_down_m_s=1.0,
                         max_yaw_rate_rad_s=1.0)
 
 
 def test_inside_limits_passes_unchanged() -> None:
-    cmd = VelocityCommand(1.0, -2.0, 0.5, 0.3)
+    cmd = VelocityEnu(1.0, -2.0, 0.5, 0.3)
     out = sanitize(cmd, LIMITS)
     assert out.command == cmd and not out.clamped and not out.rejected
 
 
 def test_horizontal_speed_is_scaled_keeping_direction() -> None:
-    out = sanitize(VelocityCommand(30.0, 40.0, 0.0, 0.0), LIMITS)
+    out = sanitize(VelocityEnu(30.0, 40.0, 0.0, 0.0), LIMITS)
     assert out.clamped
     assert math.hypot(out.command.vx_m_s, out.command.vy_m_s) == pytest.approx(5.0)
     assert out.command.vx_m_s / out.command.vy_m_s == pytest.approx(0.75)
 
 
 def test_vertical_and_yaw_rate_limits() -> None:
-    up = sanitize(VelocityCommand(0.0, 0.0, 9.0, 5.0), LIMITS).command
-    down = sanitize(VelocityCommand(0.0, 0.0, -9.0, -5.0), LIMITS).command
+    up = sanitize(VelocityEnu(0.0, 0.0, 9.0, 5.0), LIMITS).command
+    down = sanitize(VelocityEnu(0.0, 0.0, -9.0, -5.0), LIMITS).command
     assert (up.vz_m_s, up.omega_rad_s) == (2.0, 1.0)
     assert (down.vz_m_s, down.omega_rad_s) == (-1.0, -1.0)
 
@@ -49,13 +48,13 @@ def test_non_finite_is_rejected_and_replaced_by_zero_velocity(bad: float) -> Non
     for i in range(4):
         values = [0.5, 0.5, 0.5, 0.1]
         values[i] = bad
-        out = sanitize(VelocityCommand(*values), LIMITS)
+        out = sanitize(VelocityEnu(*values), LIMITS)
         assert out.rejected and out.command == NEUTRAL
 
 
 def test_pack_converts_enu_to_ned_velocity_and_yaw_rate() -> None:
     # ENU: 1 m/s east, 2 m/s north, 0.5 m/s up, 0.2 rad/s counter-clockwise.
-    msg = pack_setpoint(VelocityCommand(1.0, 2.0, 0.5, 0.2), 3, 1, 12345)
+    msg = pack_setpoint(VelocityEnu(1.0, 2.0, 0.5, 0.2), 3, 1, 12345)
     assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
     assert (msg.coordinate_frame, msg.type_mask) == (1, 1479)
     assert (msg.vx, msg.vy, msg.vz, msg.yaw_rate) == (2.0, 1.0, -0.5, -0.2)
@@ -65,14 +64,14 @@ def test_pack_converts_enu_to_ned_velocity_and_yaw_rate() -> None:
 
 def test_pack_refuses_non_finite() -> None:
     with pytest.raises(ValueError):
-        pack_setpoint(VelocityCommand(math.nan, 0.0, 0.0, 0.0), 1, 1, 0)
+        pack_setpoint(VelocityEnu(math.nan, 0.0, 0.0, 0.0), 1, 1, 0)
 
 
 @given(st.tuples(*[st.floats(allow_nan=True, allow_infinity=True, width=64)] * 4))
 def test_whatever_the_controller_says_the_wire_gets_finite_values_inside_limits(
     values: tuple[float, float, float, float],
 ) -> None:
-    out = sanitize(VelocityCommand(*values), LIMITS).command
+    out = sanitize(VelocityEnu(*values), LIMITS).command
     msg = pack_setpoint(out, 1, 1, 0)
     fields = (msg.vx, msg.vy, msg.vz, msg.yaw_rate)
     assert all(math.isfinite(v) for v in fields)
@@ -92,7 +91,7 @@ def test_streams_the_fresh_command_and_stops_when_it_goes_stale() -> None:
     clock = ManualClock(100.0)
     streamer, sent = make_streamer(clock)
     assert not streamer.tick()  # nothing submitted: nothing sent
-    streamer.submit(VelocityCommand(1.0, 0.0, 0.0, 0.0))
+    streamer.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
     for _ in range(5):  # 0.2 s without a new command: still fresh
         assert streamer.tick()
         clock.advance(0.05)
@@ -105,7 +104,7 @@ def test_streams_the_fresh_command_and_stops_when_it_goes_stale() -> None:
         clock.advance(0.05)
         assert not streamer.tick()
     assert len(sent) == 5
-    streamer.submit(VelocityCommand(0.0, 1.0, 0.0, 0.0))  # the controller is back
+    streamer.submit(VelocityEnu(0.0, 1.0, 0.0, 0.0))  # the controller is back
     assert streamer.tick() and sent[-1].vx == 1.0
 
 
@@ -118,7 +117,7 @@ def test_neutral_stream_is_bounded_and_ends_when_the_controller_takes_over() -> 
         clock.advance(0.05)
     assert all((m.vx, m.vy, m.vz, m.yaw_rate) == (0.0, 0.0, 0.0, 0.0) for m in sent)
     assert streamer.stats.sent_neutral == 10
-    streamer.submit(VelocityCommand(0.0, 0.0, 1.0, 0.0))
+    streamer.submit(VelocityEnu(0.0, 0.0, 1.0, 0.0))
     assert streamer.tick() and sent[-1].vz == -1.0
     clock.advance(0.3)  # stale: and the neutral window does NOT come back to cover for it
     assert not streamer.tick()
@@ -131,7 +130,7 @@ def test_neutral_stream_is_bounded_and_ends_when_the_controller_takes_over() -> 
 def test_stop_silences_at_once() -> None:
     clock = ManualClock()
     streamer, sent = make_streamer(clock)
-    streamer.submit(VelocityCommand(1.0, 0.0, 0.0, 0.0))
+    streamer.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
     streamer.stop()
     assert not streamer.tick() and sent == []
 
@@ -139,7 +138,7 @@ def test_stop_silences_at_once() -> None:
 def test_nan_from_the_controller_never_reaches_the_wire() -> None:
     clock = ManualClock()
     streamer, sent = make_streamer(clock)
-    out = streamer.submit(VelocityCommand(math.nan, 1.0, 0.0, 0.0))
+    out = streamer.submit(VelocityEnu(math.nan, 1.0, 0.0, 0.0))
     assert out == NEUTRAL
     assert streamer.tick()
     assert (sent[0].vx, sent[0].vy, sent[0].vz, sent[0].yaw_rate) == (0.0, 0.0, 0.0, 0.0)
@@ -165,6 +164,6 @@ async def test_run_sends_at_the_set_rate_of_the_injected_clock() -> None:
 
 def test_limits_must_be_positive() -> None:
     with pytest.raises(ValueError):
-        SetpointLimits(max_horizontal_m_s=0.0)
+        VelocityEnvelope(max_horizontal_m_s=0.0)
     with pytest.raises(ValueError):
-        SetpointLimits(max_yaw_rate_rad_s=math.nan)
+        VelocityEnvelope(max_yaw_rate_rad_s=math.nan)
