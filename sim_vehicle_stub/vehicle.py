@@ -50,7 +50,6 @@ _log = logging.getLogger(__name__)
 _M = mavlink2
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that overrides the checks
-DUPLICATE_WINDOW_S = 10.0
 OFFBOARD_STREAM_WINDOW_S = 1.0
 OFFBOARD_MIN_RATE_HZ = 2.0
 MAX_SETPOINT_SPEED_M_S = 50.0
@@ -119,17 +118,9 @@ class Counters:
     setpoints_refused: int = 0
     setpoints_ignored: int = 0  # valid, but not in OFFBOARD/GUIDED
     commands_executed: int = 0
-    commands_duplicate: int = 0
     handler_errors: int = 0
     telemetry_sent: int = 0
     telemetry_skipped: int = 0  # stream messages dropped because the loop fell behind
-
-
-@dataclass(frozen=True, slots=True)
-class _CommandRecord:
-    params: tuple[float, ...]
-    result: int
-    time_s: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,7 +178,6 @@ class VehicleCore:
         self._ready_announced = False
         self._gps_rng = random.Random(config.gps_seed)
         self._gps_offset: Vec3 = (0.0, 0.0, 0.0)
-        self._last_commands: dict[tuple[int, int, int], _CommandRecord] = {}
         self._intervals_s: dict[int, float] = {
             msg_id: 1.0 / hz for msg_id, hz in self.personality.default_rates_hz.items()
         }
@@ -328,17 +318,14 @@ class VehicleCore:
 
     def _command(self, msg: MAVLinkMessage, command: int, params: tuple[float, ...],
                  confirmation: int, now_s: float, is_int: bool) -> list[MAVLinkMessage]:
+        # Every COMMAND_LONG is executed, retries (confirmation > 0) included: neither PX4
+        # (Commander::handle_command) nor ArduPilot (GCS_MAVLINK::handle_command_long) looks at
+        # the confirmation field or remembers earlier commands.
+        del confirmation
         src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
-        key = (src_sys, src_comp, command)
-        previous = self._last_commands.get(key)
-        if (confirmation > 0 and previous is not None and now_s - previous.time_s
-                <= DUPLICATE_WINDOW_S and _same_params(previous.params, params)):
-            self.counters.commands_duplicate += 1
-            return [self._ack(command, previous.result, src_sys, src_comp)]
         self.counters.commands_executed += 1
         extra: list[MAVLinkMessage] = []
         result = self._execute(command, params, now_s, is_int, extra)
-        self._last_commands[key] = _CommandRecord(params, int(result), now_s)
         return [self._ack(command, int(result), src_sys, src_comp), *extra]
 
     def _ack(self, command: int, result: int, sysid: int, compid: int) -> MAVLinkMessage:
@@ -1155,10 +1142,6 @@ class VehicleCore:
 
 
 _UNIX_EPOCH_AT_BOOT_S = time.time()  # SYSTEM_TIME: this plus the simulated time
-
-
-def _same_params(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    return all((x == y) or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b, strict=True))
 
 
 _BUILDERS: dict[int, Callable[[VehicleCore, float], MAVLinkMessage]] = {

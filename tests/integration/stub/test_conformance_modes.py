@@ -1,5 +1,5 @@
 """Stub conformance with raw pymavlink: PX4 OFFBOARD and ArduPilot GUIDED rules, timeouts,
-setpoint validation, duplicate commands, RTL and the low-battery failsafe."""
+setpoint validation, retried commands, RTL and the low-battery failsafe."""
 
 from __future__ import annotations
 
@@ -129,22 +129,21 @@ def test_ardupilot_guided_velocity_times_out_after_3_s_position_holds(stubs, cli
     assert stub.alive()
 
 
-def test_retried_command_is_acknowledged_but_not_executed_twice(stubs, clients,
-                                                                unused_udp_port):
+def test_retried_command_is_executed_again(stubs, clients, unused_udp_port):
+    """PX4 and ArduPilot execute every COMMAND_LONG, retries (confirmation > 0) included."""
     client = clients(unused_udp_port)
     stub = stubs([*stub_args(unused_udp_port, speedup=5.0), "--truth-rate-hz", "50"])
     client.wait_ready()
     results = [client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, confirmation=c)
                for c in (0, 1, 2)]
     assert results == [0, 0, 0]
-    # a different command after it, then a retry-looking command with other params executes
     assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0) == 0
     assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 3, confirmation=1) == 0
     client.wait_mode(PX4_LOITER)
     client.collect(0.2)
     assert stub.stop() == 0
     executed = stub.truth()[-1]["commands_executed"]
-    assert executed == 3  # arm once, POSCTL, LOITER; the two arm retries were not run
+    assert executed == 5  # arm three times (already armed: accepted again), POSCTL, LOITER
 
 
 def test_px4_rtl_climbs_returns_and_lands(stubs, clients, unused_udp_port):

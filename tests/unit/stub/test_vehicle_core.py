@@ -1,5 +1,5 @@
 """VehicleCore rules in simulated time (no sockets, no processes): mode encodings, the PX4
-offboard stream rule and loss timeout, ArduPilot GUID_TIMEOUT, duplicates, stream rates."""
+offboard stream rule and loss timeout, ArduPilot GUID_TIMEOUT, retried commands, stream rates."""
 
 from __future__ import annotations
 
@@ -99,15 +99,18 @@ def test_ardupilot_guided_timeout_is_a_parameter():
     assert c.mode.name == "GUIDED"
 
 
-def test_duplicate_only_within_the_window_and_with_same_params():
+def test_a_retried_command_is_executed_again():
+    """Neither autopilot de-duplicates COMMAND_LONG retries (confirmation > 0)."""
     c = core("px4")
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 3) == 0
     assert command(c, 0.5, M.MAV_CMD_DO_SET_MODE, 1, 3, confirmation=1) == 0
-    assert c.counters.commands_executed == 1 and c.counters.commands_duplicate == 1
-    assert command(c, 0.6, M.MAV_CMD_DO_SET_MODE, 1, 4, 3, confirmation=1) == 0
-    assert c.counters.commands_executed == 2  # other params: executed
-    assert command(c, 30.0, M.MAV_CMD_DO_SET_MODE, 1, 4, 3, confirmation=2) == 0
-    assert c.counters.commands_executed == 3  # outside the window: executed
+    assert c.counters.commands_executed == 2
+    # a retry re-executes even when the vehicle moved on in between: the retried mode wins
+    assert command(c, 0.6, M.MAV_CMD_DO_SET_MODE, 1, 4, 3) == 0
+    assert c.mode.name == "AUTO.LOITER"
+    assert command(c, 0.7, M.MAV_CMD_DO_SET_MODE, 1, 3, confirmation=2) == 0
+    assert c.mode.name == "POSCTL"
+    assert c.counters.commands_executed == 4
 
 
 def test_stream_rates_in_simulated_time():
