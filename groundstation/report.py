@@ -18,6 +18,7 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,25 +31,18 @@ from shapely.ops import unary_union
 
 from swarmcore.errors import ConfigError
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
+from swarmcore.logrecords import (
+    EndRecord,
+    EventRecord,
+    LogRecord,
+    TickRecord,
+    TruthRecord,
+    read_records,
+)
 from swarmcore.plan import Plan, load_plan
 
 PHASE3 = "identify"
 DETECT = "inspect"
-
-
-def _read_jsonl(path: Path) -> list[dict[str, Any]]:
-    records: list[dict[str, Any]] = []
-    if not path.exists():
-        return records
-    with path.open(encoding="utf-8") as f:
-        for line in f:
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a torn last line, from a kill
-            if isinstance(record, dict):
-                records.append(record)
-    return records
 
 
 @dataclass
@@ -59,19 +53,21 @@ class DroneTrack:
     t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # truth (or telemetry)
     xyz_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     truth: bool = False
-    ticks: list[dict[str, Any]] = field(default_factory=list)
-    events: list[dict[str, Any]] = field(default_factory=list)
-    end: dict[str, Any] | None = None
-    last_truth: dict[str, Any] | None = None
+    ticks: list[TickRecord] = field(default_factory=list)
+    events: list[EventRecord] = field(default_factory=list)
+    end: EndRecord | None = None
+    last_truth: TruthRecord | None = None
 
-    def phase_intervals(self, phase: str, t_of: Any) -> list[tuple[float, float]]:
+    def phase_intervals(
+        self, phase: str, t_of: Callable[[LogRecord], float]
+    ) -> list[tuple[float, float]]:
         intervals: list[tuple[float, float]] = []
         start: float | None = None
         for tick in self.ticks:
             t = t_of(tick)
-            if tick.get("phase") == phase and start is None:
+            if tick.phase == phase and start is None:
                 start = t
-            elif tick.get("phase") != phase and start is not None:
+            elif tick.phase != phase and start is not None:
                 intervals.append((start, t))
                 start = None
         if start is not None and self.ticks:
@@ -88,14 +84,18 @@ class RunLogs:
         self.plan: Plan = load_plan(plan_path)
         self.plane = LocalTangentPlane(self.plan.origin.to_geopoint())
         logs = run / "logs"
-        raw_truth = {s: _read_jsonl(logs / f"truth{s}.jsonl") for s in self.plan.drones}
-        raw_flight = {s: _read_jsonl(logs / f"drone{s}.jsonl") for s in self.plan.drones}
-        walls = [
-            r["wall_s"]
-            for recs in (*raw_truth.values(), *raw_flight.values())
-            for r in recs[:1]
-            if "wall_s" in r
-        ]
+        raw_truth = {
+            s: [
+                r
+                for r in read_records(logs / f"truth{s}.jsonl", "truth")
+                if isinstance(r, TruthRecord)
+            ]
+            for s in self.plan.drones
+        }
+        raw_flight = {s: read_records(logs / f"drone{s}.jsonl") for s in self.plan.drones}
+        firsts: list[LogRecord] = [recs[0] for recs in raw_truth.values() if recs]
+        firsts += [recs[0] for recs in raw_flight.values() if recs]
+        walls = [r.wall_s for r in firsts]
         self.wall0_s = min(walls) if walls else 0.0
         self.speedup = speedup or self._speedup_from_logs(raw_truth)
         self.tracks: dict[int, DroneTrack] = {}
@@ -108,37 +108,34 @@ class RunLogs:
             self.true_targets = list(scenario.get("targets", []))
 
     @staticmethod
-    def _speedup_from_logs(raw_truth: dict[int, list[dict[str, Any]]]) -> float:
+    def _speedup_from_logs(raw_truth: dict[int, list[TruthRecord]]) -> float:
         for records in raw_truth.values():
-            timed = [r for r in records if "wall_s" in r and "time_s" in r]
-            if len(timed) > 10:
-                dt_wall = timed[-1]["wall_s"] - timed[0]["wall_s"]
+            if len(records) > 10:
+                dt_wall = records[-1].wall_s - records[0].wall_s
                 if dt_wall > 0:
-                    return float((timed[-1]["time_s"] - timed[0]["time_s"]) / dt_wall)
+                    return float((records[-1].time_s - records[0].time_s) / dt_wall)
         return 1.0
 
-    def t_of(self, record: dict[str, Any]) -> float:
-        return (float(record.get("wall_s", self.wall0_s)) - self.wall0_s) * self.speedup
+    def t_of(self, record: LogRecord) -> float:
+        return (float(record.wall_s) - self.wall0_s) * self.speedup
 
-    def _track(
-        self, sysid: int, truth: list[dict[str, Any]], flight: list[dict[str, Any]]
-    ) -> DroneTrack:
+    def _track(self, sysid: int, truth: list[TruthRecord], flight: list[LogRecord]) -> DroneTrack:
         track = DroneTrack(sysid)
-        track.ticks = [r for r in flight if r.get("kind") == "tick"]
-        track.events = [r for r in flight if r.get("kind") == "event"]
-        ends = [r for r in flight if r.get("kind") == "end"]
+        track.ticks = [r for r in flight if isinstance(r, TickRecord)]
+        track.events = [r for r in flight if isinstance(r, EventRecord)]
+        ends = [r for r in flight if isinstance(r, EndRecord)]
         track.end = ends[-1] if ends else None
-        if truth and "wall_s" in truth[0]:
+        if truth:
             track.truth = True
             track.last_truth = truth[-1]
             track.t_s = np.array([self.t_of(r) for r in truth])
             track.xyz_m = np.array(
-                [self.plane.to_enu(GeoPoint(r["lat_deg"], r["lon_deg"], r["alt_m"])) for r in truth]
+                [self.plane.to_enu(GeoPoint(r.lat_deg, r.lon_deg, r.alt_m)) for r in truth]
             )
         else:  # no truth: the companion's telemetry
-            posed = [r for r in track.ticks if r.get("pose")]
+            posed = [r for r in track.ticks if r.pose]
             track.t_s = np.array([self.t_of(r) for r in posed])
-            track.xyz_m = np.array([r["pose"][:3] for r in posed]).reshape(-1, 3)
+            track.xyz_m = np.array([(r.pose or [])[:3] for r in posed]).reshape(-1, 3)
         return track
 
     def mission_end_s(self) -> float:
@@ -203,15 +200,15 @@ def coverage(logs: RunLogs) -> tuple[float, dict[str, float]]:
         last_t = -math.inf
         for tick in track.ticks:
             t = logs.t_of(tick)
-            pose = tick.get("pose")
-            if not pose or tick.get("phase") not in ("patrol", DETECT, PHASE3) or t - last_t < 0.5:
+            pose = tick.pose
+            if not pose or tick.phase not in ("patrol", DETECT, PHASE3) or t - last_t < 0.5:
                 continue
             last_t = t
             half_m = max(0.0, pose[2]) * math.tan(half_fov)
             if half_m <= 0.0:
                 continue
             square = box(pose[0] - half_m, pose[1] - half_m, pose[0] + half_m, pose[1] + half_m)
-            yaw = (tick.get("camera") or [pose[3]])[0]
+            yaw = (tick.camera or [pose[3]])[0]
             shapes.append(affinity.rotate(square, yaw, origin=(pose[0], pose[1]), use_radians=True))
     if not shapes or area.area <= 0:
         return 0.0, dict.fromkeys(regions, 0.0)
@@ -225,9 +222,9 @@ def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
     by_id: dict[str, dict[str, Any]] = {}
     for track in logs.tracks.values():
         for event in track.events:
-            if event.get("what") != "alert_out" or not isinstance(event.get("detail"), dict):
+            if event.what != "alert_out" or not isinstance(event.detail, dict):
                 continue
-            alert = event["detail"]
+            alert = event.detail
             entry = by_id.setdefault(
                 alert["target_id"],
                 {
@@ -264,10 +261,7 @@ def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
 
 def patrol_finished(track: DroneTrack) -> bool:
     """The drone's flight log says it went home because its patrol was done."""
-    return any(
-        e.get("what") == "phase_change" and e.get("reason") == "patrol finished"
-        for e in track.events
-    )
+    return any(e.what == "phase_change" and e.reason == "patrol finished" for e in track.events)
 
 
 def separation_bound_m(logs: RunLogs) -> float:
@@ -280,19 +274,18 @@ def separation_bound_m(logs: RunLogs) -> float:
 def final_states(logs: RunLogs) -> dict[str, Any]:
     states: dict[str, Any] = {}
     for sysid, track in logs.tracks.items():
-        last_tick = track.ticks[-1] if track.ticks else {}
         state: dict[str, Any] = {
-            "phase": last_tick.get("phase"),
-            "companion_end": (track.end or {}).get("reason", "no end record (killed?)"),
+            "phase": track.ticks[-1].phase if track.ticks else None,
+            "companion_end": track.end.reason if track.end else "no end record (killed?)",
         }
         if track.last_truth is not None:
             t = track.last_truth
             state.update(
                 {
-                    "mode": t.get("mode"),
-                    "armed": t.get("armed"),
-                    "landed": t.get("landed"),
-                    "battery": t.get("battery_remaining"),
+                    "mode": t.mode,
+                    "armed": t.armed,
+                    "landed": t.landed,
+                    "battery": t.battery_remaining,
                 }
             )
         if len(track.xyz_m):
@@ -368,11 +361,11 @@ def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
             )
         last_t = -math.inf
         for tick in track.ticks:
-            pose, cam, t = tick.get("pose"), tick.get("camera"), logs.t_of(tick)
+            pose, cam, t = tick.pose, tick.camera, logs.t_of(tick)
             if not pose or not cam or t - last_t < 8.0 or pose[2] < 5.0:
                 continue
             last_t = t
-            if tick.get("phase") in (DETECT, PHASE3) and cam[1] < -0.05:
+            if tick.phase in (DETECT, PHASE3) and cam[1] < -0.05:
                 reach = pose[2] / math.tan(-cam[1])  # view ray to the ground
                 ax.plot(
                     [pose[0], pose[0] + reach * math.cos(cam[0])],
@@ -445,7 +438,7 @@ def draw_figures(logs: RunLogs, out_dir: Path) -> list[Path]:
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
     names = ["vx [m/s]", "vy [m/s]", "vz [m/s]", "omega [rad/s]"]
     for i, (sysid, track) in enumerate(sorted(logs.tracks.items())):
-        rows = [(logs.t_of(t), t["command"]) for t in track.ticks if t.get("command")]
+        rows = [(logs.t_of(t), t.command) for t in track.ticks if t.command]
         if not rows:
             continue
         ts = np.array([r[0] for r in rows])
@@ -477,6 +470,15 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+MATCH_RADIUS_M = 5.0  # a reported target this close to a true one identifies it
+
+
+def _error_m(report: dict[str, Any]) -> float:
+    """A report's distance to its true target; infinite when it has none (0.0 is a match)."""
+    error = report.get("error_m")
+    return math.inf if error is None else float(error)
+
+
 def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str, Any]:
     info = run_info or {}
     grid, distances = pair_distances(logs)
@@ -495,7 +497,7 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         if int(d) not in killed
     )
     identified = [t for t in targets if t.get("identified_s") is not None]
-    matched = {t.get("true_name") for t in identified if (t.get("error_m") or math.inf) <= 5.0}
+    matched = {t.get("true_name") for t in identified if _error_m(t) <= MATCH_RADIUS_M}
     true_names = {t.get("name") for t in logs.true_targets}
     flew = [s for s in logs.tracks if s not in killed]
     summary: dict[str, Any] = {
