@@ -2,14 +2,15 @@
 
 `LogWriter.put(chunk)` never blocks and never does I/O: it queues the bytes, or, when the queue
 is full (a slow SD card, a stalled disk), drops them and counts the drop. The writer thread
-writes every chunk in order and flushes to the OS whenever it has emptied the queue and at
-least every `flush_period_s` while it is busy, so a killed process loses at most what was queued
-or written in the last second. `close()` (also run at interpreter exit) writes what is queued,
-flushes and closes the file.
+writes every chunk in order, what has queued up meanwhile in one write, and flushes to the OS
+whenever it has emptied the queue and at least every `flush_period_s` while it is busy, so a
+killed process loses at most what was queued or written in the last second. `close()` (also
+run at interpreter exit) writes what is queued, flushes and closes the file.
 
 The flight log and the tlog of the companion and the truth log of the stub vehicle use it
-(`swarmcore.logrecords` encodes the JSON-lines records). `opener` opens the file: tests and the
-bench give one that returns a slow file to simulate a slow filesystem.
+(`swarmcore.logrecords` encodes the JSON-lines records). `opener` opens the file: tests give
+`slow_opener(s)` to simulate a slow filesystem; the bench sets SAR_SLOW_LOG_WRITE_S for the
+processes it starts (see `open_file`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import logging
+import os
 import queue
 import threading
 import time
@@ -41,9 +43,18 @@ class BinarySink(Protocol):
 Opener = Callable[[Path, str], BinarySink]
 
 
+SLOW_LOG_ENV = "SAR_SLOW_LOG_WRITE_S"
+
+
 def open_file(path: Path, mode: str) -> BinarySink:
-    """The default opener: the real file, binary, mode "ab" (append) or "wb" (truncate)."""
-    return path.open(mode)
+    """The default opener: the real file, binary, mode "ab" (append) or "wb" (truncate).
+
+    With the environment variable SAR_SLOW_LOG_WRITE_S=S (benches, tests: a simulated slow
+    filesystem for the logs of processes started with it) every write and flush sleeps S first.
+    """
+    file = path.open(mode)
+    delay_s = float(os.environ.get(SLOW_LOG_ENV) or 0.0)
+    return SlowFile(file, delay_s) if delay_s > 0.0 else file
 
 
 @dataclass
@@ -56,6 +67,7 @@ class WriterCounters:
 
 
 _STOP = object()
+MAX_BATCH = 1024  # chunks joined into one write of the file
 
 
 class LogWriter:
@@ -147,11 +159,22 @@ class LogWriter:
                 item = self._queue.get(timeout=self.flush_period_s)
             except queue.Empty:
                 item = None
-            if item is _STOP or (item is None and self._closed):
-                break
-            if isinstance(item, bytes):
-                self._write(item)
+            stop = item is _STOP or (item is None and self._closed)
+            batch = [item] if isinstance(item, bytes) else []
+            while not stop and len(batch) < MAX_BATCH:  # one write for what has queued up
+                try:
+                    more = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if isinstance(more, bytes):
+                    batch.append(more)
+                else:
+                    stop = True
+            if batch:
+                self._write(batch)
                 dirty = True
+            if stop:
+                break
             now_s = time.monotonic()
             if dirty and (self._queue.empty() or now_s - last_flush_s >= self.flush_period_s):
                 self._flush()
@@ -163,14 +186,14 @@ class LogWriter:
         except OSError as exc:
             logger.warning("%s: close failed: %s", self.path, exc)
 
-    def _write(self, chunk: bytes) -> None:
+    def _write(self, batch: list[bytes]) -> None:
         try:
-            self._file.write(chunk)
-            self.counters.written += 1
+            self._file.write(b"".join(batch))
+            self.counters.written += len(batch)
         except OSError as exc:
             if self.counters.write_errors == 0:
                 logger.warning("%s: write failed: %s (further ones only counted)", self.path, exc)
-            self.counters.write_errors += 1
+            self.counters.write_errors += len(batch)
 
     def _flush(self) -> None:
         try:
@@ -182,8 +205,8 @@ class LogWriter:
 
 
 class SlowFile:
-    """A file on a simulated slow filesystem: every write sleeps `delay_s` first (an SD card
-    stalling under wear levelling). For tests and the bench."""
+    """A file on a simulated slow filesystem: every write and flush sleeps `delay_s` first (an
+    SD card stalling under wear levelling). For tests and the bench."""
 
     def __init__(self, inner: BinarySink, delay_s: float) -> None:
         self._inner = inner
@@ -194,6 +217,7 @@ class SlowFile:
         return self._inner.write(data)
 
     def flush(self) -> None:
+        time.sleep(self.delay_s)
         self._inner.flush()
 
     def close(self) -> None:
@@ -204,6 +228,6 @@ def slow_opener(delay_s: float) -> Opener:
     """An opener of `SlowFile`s: `LogWriter(path, opener=slow_opener(0.2))`."""
 
     def opener(path: Path, mode: str) -> BinarySink:
-        return SlowFile(open_file(path, mode), delay_s)
+        return SlowFile(path.open(mode), delay_s)
 
     return opener

@@ -7,7 +7,16 @@ import threading
 import time
 from pathlib import Path
 
-from swarmcore.logwriter import BinarySink, LogWriter, SlowFile, open_file, slow_opener
+import pytest
+
+from swarmcore.logwriter import (
+    SLOW_LOG_ENV,
+    BinarySink,
+    LogWriter,
+    SlowFile,
+    open_file,
+    slow_opener,
+)
 
 
 class GatedFile:
@@ -137,3 +146,26 @@ def test_write_errors_are_counted_not_raised(tmp_path: Path) -> None:
         writer.put(b"x\n")
     writer.close()
     assert writer.counters.write_errors == 3 and writer.counters.written == 0
+
+
+def test_what_queues_up_behind_a_slow_write_goes_in_one_write(tmp_path: Path) -> None:
+    path = tmp_path / "log.bin"
+    writer = LogWriter(path, opener=slow_opener(0.05))
+    for i in range(500):
+        writer.put(b"%d\n" % i)
+    assert writer.wait_written(2.0)  # 500 writes of 50 ms would take 25 s
+    writer.close()
+    assert path.read_bytes() == b"".join(b"%d\n" % i for i in range(500))
+
+
+def test_the_environment_can_slow_the_default_opener(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(SLOW_LOG_ENV, "0.2")
+    sink = open_file(tmp_path / "a.bin", "wb")
+    assert isinstance(sink, SlowFile) and sink.delay_s == 0.2
+    sink.close()
+    monkeypatch.delenv(SLOW_LOG_ENV)
+    sink = open_file(tmp_path / "b.bin", "wb")
+    assert not isinstance(sink, SlowFile)
+    sink.close()
