@@ -9,13 +9,47 @@ Frames and units: every position is in the mission ENU frame (x east, y north, z
 about the plan's geodetic `origin` (convert with `swarmcore.geodesy.LocalTangentPlane`); yaw psi
 is in radians counter-clockwise from +x (east).
 
+The vertical datum: one for the whole swarm
+-------------------------------------------
+`origin.alt_m` is the ground elevation at the origin in metres above mean sea level, the datum of
+MAVLink's `GLOBAL_POSITION_INT.alt` and `HOME_POSITION.altitude`. The mission frame's z = 0 is
+that height, so a drone's z is `alt - origin.alt_m` whatever its home, and heights compare
+between drones (collision avoidance does). The geodetic conversion treats `origin.alt_m` and the
+vehicle's altitude in the same datum, so the geoid's separation from the ellipsoid cancels.
+
+Every z in the plan (trajectory knots, `altitude_band_m`, `parameters.altitude_m`) is a height
+above the plan's ground. `parameters.altitude_reference` says what the companion does with it:
+`"launch"` (the only value so far, as QGroundControl's survey does; no terrain following) means
+the patrol heights are above each drone's own launch point: a drone whose home is at `home_alt`
+(above mean sea level) flies `trajectory.shifted(dz)` and its altitude band shifted by the same
+`dz = plan.home_offset_m(home_alt)` = `home_alt - origin.alt_m`. A home more than
+`parameters.home_alt_tolerance_m` (25 m by default) above or below the plan's ground is refused
+(`home_offset_m` raises `PlanError`): the plan was made for another site, or the ground
+altitude was not given (a plan at 0 m, sea level, refuses every real site's home).
+
+The keep-in
+-----------
+`keep_in` (top level, mission frame, a simple polygon without holes, open ring) is everything any
+drone of the swarm may fly over: the area (its holes filled: the no-fly polygons are separate),
+widened by a margin, plus a corridor around every transit leg between a launch point and the
+area. Every trajectory point and every launch point lies at least 19 m inside it with the
+planner's defaults (20 m margin and corridor half-width; a buffer's round caps are polygons).
+`plan.keep_in_polygon()` returns it and `plan.in_keep_in(x_m, y_m)` /
+`plan.keep_in_clearance_m(x_m, y_m)` query it; plans written before it existed have none and
+get the companion's former hull (regions and start points, convex hull widened by 20 m).
+
 Per drone, keyed by its MAVLink system id:
 - `region`: the polygon(s) it patrols (exterior ring and holes, rings given open: the first
   point is not repeated at the end);
 - `no_fly`: polygons it must never fly over (the area's holes and the no-fly features);
-- `altitude_band_m`: [lowest, highest] altitude in metres it may fly at while patrolling;
-- `start_m`: its start point (x, y) on the ground;
-- `trajectory`: the coverage trajectory w(t) = (x, y, z, psi) and its derivative.
+- `altitude_band_m`: [lowest, highest] height above the plan's ground (see the datum) it may fly
+  at while patrolling;
+- `start_m`: its launch point (x, y) on the ground: where it takes off and comes back to; in
+  plans without launch points the first point of its coverage path;
+- `trajectory`: w(t) = (x, y, z, psi) and its derivative: with a launch point, a transit from it
+  to the region's entry, the coverage path, and a transit back to it, all at the patrol height;
+- `patrol_window_s`: [t_start, t_end] mission times of the coverage part of the trajectory (the
+  transits are before and after it); None in plans written before it existed.
 
 The trajectory representation
 -----------------------------
@@ -87,6 +121,10 @@ logger = logging.getLogger(__name__)
 
 FORMAT_VERSION: Literal[1] = 1
 
+LEGACY_KEEP_IN_MARGIN_M = 20.0
+"""Plans written before `keep_in` existed: the keep-in is the convex hull of every region and
+start point widened by this much (what the companion computed itself before)."""
+
 Point2 = tuple[float, float]
 Knot = tuple[float, float, float, float, float, float]
 """[t_s, x_m, y_m, z_m, psi_rad (unwrapped), speed_m_s]."""
@@ -102,11 +140,13 @@ class _Model(BaseModel):
 
 
 class Origin(_Model):
-    """The geodetic origin of the mission ENU frame (WGS84 degrees, metres above the ellipsoid)."""
+    """The geodetic origin of the mission ENU frame: WGS84 degrees, and `alt_m` the ground
+    elevation there in metres above mean sea level (z = 0 of the mission frame; see the module
+    docstring)."""
 
     lat_deg: float = Field(ge=-90.0, le=90.0)
     lon_deg: float = Field(ge=-180.0, le=180.0)
-    alt_m: float = 0.0
+    alt_m: float = Field(0.0, description="ground elevation at the origin, m above mean sea level")
 
     def to_geopoint(self) -> GeoPoint:
         return GeoPoint(self.lat_deg, self.lon_deg, self.alt_m)
@@ -119,7 +159,21 @@ class Origin(_Model):
 class MissionParameters(_Model):
     """What the planner used and what the companion needs; defaults are the paper's."""
 
-    altitude_m: float = Field(20.0, gt=0.0, description="patrol altitude above the origin, m")
+    altitude_m: float = Field(
+        20.0, gt=0.0, description="patrol height above the ground (see altitude_reference), m"
+    )
+    altitude_reference: Literal["launch"] = Field(
+        "launch",
+        description=(
+            "what the plan's heights are above: 'launch' = each drone's launch point (its home); "
+            "no terrain following"
+        ),
+    )
+    home_alt_tolerance_m: float = Field(
+        25.0,
+        gt=0.0,
+        description="a vehicle home further than this above or below origin.alt_m is refused, m",
+    )
     camera_fov_deg: float = Field(
         90.0, gt=0.0, lt=180.0, description="camera field of view (square sensor), deg"
     )
@@ -172,11 +226,14 @@ class Metrics(_Model):
     area_m2: float
     path_length_m: float = Field(description="whole trajectory, entry leg included")
     entry_length_m: float = Field(description="transit from the start point to the first lane")
+    return_length_m: float = Field(
+        0.0, description="transit from the last lane back to the start point"
+    )
     turns: int = Field(description="corners where the drone stops and turns")
     flight_time_s: float
     covered_fraction: float = Field(description="share of the region inside the footprint")
     path_ratio: float = Field(
-        description="coverage path length (entry excluded) / (area / lane spacing)"
+        description="coverage path length (transits excluded) / (area / lane spacing)"
     )
 
 
@@ -228,6 +285,16 @@ class Trajectory(_Model):
         """Length of the path in space (turns on the spot add nothing)."""
         return sum(math.dist(a[1:4], b[1:4]) for a, b in itertools.pairwise(self.knots))
 
+    def shifted(self, dz_m: float) -> Trajectory:
+        """The same trajectory `dz_m` metres higher (every knot's z + dz_m; times, x, y, yaw and
+        speeds unchanged, so the derivative is unchanged). The companion flies
+        `shifted(plan.home_offset_m(home_alt_m))`: the plan's heights above its own launch point."""
+        if not math.isfinite(dz_m):
+            raise PlanError(f"cannot shift a trajectory by {dz_m} m")
+        return Trajectory(
+            knots=[(t, x, y, z + dz_m, psi, speed) for t, x, y, z, psi, speed in self.knots]
+        )
+
 
 def _segment_sample(k0: Knot, k1: Knot, t_s: float) -> tuple[Pose, PoseRate]:
     t0, x0, y0, z0, psi0, s0 = k0
@@ -257,6 +324,13 @@ class DronePlan(_Model):
     altitude_band_m: tuple[float, float]
     start_m: Point2
     trajectory: Trajectory
+    patrol_window_s: tuple[float, float] | None = Field(
+        None,
+        description=(
+            "[t_start, t_end] of the coverage part of the trajectory, s; before it the transit "
+            "from the launch point, after it the transit back; None in older plans"
+        ),
+    )
     metrics: Metrics | None = None
 
     @model_validator(mode="after")
@@ -264,6 +338,14 @@ class DronePlan(_Model):
         low, high = self.altitude_band_m
         if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high):
             raise ValueError(f"altitude band {list(self.altitude_band_m)} is not 0 <= low <= high")
+        if self.patrol_window_s is not None:
+            t0, t1 = self.patrol_window_s
+            traj = self.trajectory
+            if not traj.start_time_s <= t0 <= t1 <= traj.end_time_s:
+                raise ValueError(
+                    f"patrol window {list(self.patrol_window_s)} is not inside the trajectory's "
+                    f"[{traj.start_time_s}, {traj.end_time_s}]"
+                )
         return self
 
 
@@ -274,6 +356,13 @@ class Plan(_Model):
     mission_id: str = Field(min_length=1)
     origin: Origin
     parameters: MissionParameters
+    keep_in: PolygonENU | None = Field(
+        None,
+        description=(
+            "everything the swarm may fly over, mission ENU metres, no holes (see the module "
+            "docstring); None in plans written before it existed"
+        ),
+    )
     drones: dict[int, DronePlan] = Field(min_length=1)
 
     @model_validator(mode="after")
@@ -281,7 +370,60 @@ class Plan(_Model):
         for key, drone in self.drones.items():
             if key != drone.sysid:
                 raise ValueError(f"drone key {key} differs from its sysid {drone.sysid}")
+        if self.keep_in is not None:
+            if self.keep_in.holes:
+                raise ValueError("keep_in must be a polygon without holes")
+            if not self.keep_in.as_shapely().is_valid:
+                raise ValueError("keep_in is not a valid simple polygon")
         return self
+
+    def keep_in_polygon(self) -> PolygonENU:
+        """The swarm's keep-in: the stored one, or for a plan written before it existed the convex
+        hull of every region and start point widened by `LEGACY_KEEP_IN_MARGIN_M`."""
+        if self.keep_in is not None:
+            return self.keep_in
+        from shapely import MultiPoint, union_all
+        from shapely.geometry import Polygon
+
+        shapes: list[Any] = [p.as_shapely() for d in self.drones.values() for p in d.region]
+        shapes.append(MultiPoint([d.start_m for d in self.drones.values()]))
+        hull = union_all(shapes).convex_hull.buffer(LEGACY_KEEP_IN_MARGIN_M, join_style="mitre")
+        assert isinstance(hull, Polygon)
+        ring = list(hull.exterior.coords)[:-1]
+        return PolygonENU(exterior=[(float(x), float(y)) for x, y, *_ in ring])
+
+    def keep_in_clearance_m(self, x_m: float, y_m: float) -> float:
+        """Signed distance (m) of the mission-frame point (x_m, y_m) from the keep-in's edge:
+        positive inside (how far in), negative outside (how far out)."""
+        from shapely.geometry import Point
+
+        poly = self.keep_in_polygon().as_shapely()
+        point = Point(x_m, y_m)
+        distance = float(poly.exterior.distance(point))
+        return distance if poly.covers(point) else -distance
+
+    def in_keep_in(self, x_m: float, y_m: float) -> bool:
+        """Whether the mission-frame point (x_m, y_m) is inside the keep-in (its edge included):
+        a home outside it is outside everything the drone may fly."""
+        return self.keep_in_clearance_m(x_m, y_m) >= 0.0
+
+    def home_offset_m(self, home_alt_m: float) -> float:
+        """dz = home_alt_m - origin.alt_m for a vehicle whose home is `home_alt_m` metres above
+        mean sea level: the shift of its trajectory and altitude band (altitude_reference
+        'launch'). PlanError (one line) if the home is further than `home_alt_tolerance_m` from
+        the plan's ground or not a finite number."""
+        if not math.isfinite(home_alt_m):
+            raise PlanError(f"vehicle home altitude {home_alt_m} is not a number")
+        dz = home_alt_m - self.origin.alt_m
+        tolerance = self.parameters.home_alt_tolerance_m
+        if abs(dz) > tolerance:
+            where = "above" if dz > 0 else "below"
+            raise PlanError(
+                f"vehicle home at {home_alt_m:.1f} m above sea level is {abs(dz):.1f} m {where} "
+                f"the plan's ground ({self.origin.alt_m:.1f} m; tolerance {tolerance:g} m): "
+                "re-plan with the site's --ground-alt-m"
+            )
+        return dz
 
     def drone(self, sysid: int) -> DronePlan:
         """This drone's plan; PlanError if the plan has none for it."""

@@ -187,3 +187,103 @@ def test_missing_file_is_a_plan_error(tmp_path: Path) -> None:
 def test_plan_from_yaml_names_the_source() -> None:
     with pytest.raises(PlanError, match="memory"):
         plan_from_yaml("format_version: 1\n", "memory")
+
+
+def test_shifted_raises_every_knot_and_keeps_the_derivative() -> None:
+    traj = Trajectory(knots=DOC_KNOTS)
+    up = traj.shifted(487.6)
+    assert [k[3] for k in up.knots] == pytest.approx([20.0 + 487.6] * len(DOC_KNOTS))
+    assert [(k[0], k[1], k[2], k[4], k[5]) for k in up.knots] == [
+        (k[0], k[1], k[2], k[4], k[5]) for k in DOC_KNOTS
+    ]
+    for t in (-1.0, 2.0, 12.0, 15.5, 20.0, 30.0):
+        (p0, r0), (p1, r1) = traj.sample(t), up.sample(t)
+        assert p1 == pytest.approx((p0[0], p0[1], p0[2] + 487.6, p0[3]))
+        assert r1 == pytest.approx(r0)
+    assert traj.shifted(-15.0).sample(12.0)[0][2] == pytest.approx(5.0)
+    assert traj.shifted(0.0) == traj
+    with pytest.raises(PlanError, match="cannot shift"):
+        traj.shifted(math.nan)
+
+
+def _with_keep_in(plan: Plan, ring: list[tuple[float, float]]) -> Plan:
+    return plan.model_copy(update={"keep_in": PolygonENU(exterior=ring)})
+
+
+def test_keep_in_helpers_say_inside_or_outside_and_how_far() -> None:
+    plan = _with_keep_in(
+        _plan(), [(-100.0, -100.0), (300.0, -100.0), (300.0, 200.0), (-100.0, 200.0)]
+    )
+    assert plan.keep_in_polygon() == plan.keep_in
+    assert plan.in_keep_in(0.0, 0.0) and plan.keep_in_clearance_m(0.0, 0.0) == pytest.approx(100.0)
+    assert plan.in_keep_in(300.0, 50.0)  # on the edge: inside
+    assert not plan.in_keep_in(341.5, 50.0)
+    assert plan.keep_in_clearance_m(341.5, 50.0) == pytest.approx(-41.5)
+
+
+def test_keep_in_round_trips_and_must_be_a_simple_polygon(tmp_path: Path) -> None:
+    plan = _with_keep_in(_plan(), [(-100.0, -100.0), (300.0, -100.0), (300.0, 200.0)])
+    path = tmp_path / "plan.yaml"
+    save_plan(plan, path)
+    assert load_plan(path) == plan
+    text = path.read_text()
+    assert "keep_in:" in text
+    hole = "  - [300.0, 200.0]\n  holes:\n  - [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]\n"
+    path.write_text(text.replace("  - [300.0, 200.0]\n  holes: []\n", hole, 1))
+    with pytest.raises(PlanError, match="keep_in must be a polygon without holes"):
+        load_plan(path)
+    bow_tie = [(0.0, 0.0), (10.0, 10.0), (10.0, 0.0), (0.0, 10.0)]
+    with pytest.raises(ValueError, match="not a valid simple polygon"):
+        Plan.model_validate({**plan.model_dump(), "keep_in": {"exterior": bow_tie}})
+
+
+def test_home_offset_is_the_home_above_the_plans_ground_within_the_tolerance() -> None:
+    plan = _plan()  # origin.alt_m 250 m, tolerance 25 m by default
+    assert plan.home_offset_m(250.0) == 0.0
+    assert plan.home_offset_m(265.0) == pytest.approx(15.0)
+    assert plan.home_offset_m(226.0) == pytest.approx(-24.0)
+    with pytest.raises(PlanError) as info:
+        plan.home_offset_m(488.0)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert "home at 488.0 m above sea level is 238.0 m above the plan's ground (250.0 m" in msg
+    with pytest.raises(PlanError, match="below"):
+        plan.home_offset_m(0.0)
+    with pytest.raises(PlanError, match="not a number"):
+        plan.home_offset_m(math.nan)
+
+
+def test_patrol_window_must_lie_inside_the_trajectory() -> None:
+    drone = _plan().drone(1)
+    assert drone.model_validate({**drone.model_dump(), "patrol_window_s": (4.0, 14.0)})
+    with pytest.raises(ValueError, match="patrol window"):
+        drone.model_validate({**drone.model_dump(), "patrol_window_s": (4.0, 99.0)})
+
+
+V1_PLAN = Path(__file__).parent / "data" / "plan_v1_46b77ee.yaml"
+
+
+def test_a_version_1_plan_written_before_launch_points_still_loads() -> None:
+    """plan_v1_46b77ee.yaml: `groundstation plan` at commit 46b77ee (before the datum, launch
+    points and keep-in), the paper's area, three start points 50 m south of it."""
+    text = V1_PLAN.read_text()
+    assert "keep_in" not in text and "altitude_reference" not in text
+    plan = load_plan(V1_PLAN)
+    assert plan.format_version == 1 and sorted(plan.drones) == [1, 2, 3]
+    assert plan.origin.alt_m == 0.0  # sea level: the companion refuses a real site's home
+    assert plan.parameters.altitude_reference == "launch"
+    assert plan.parameters.home_alt_tolerance_m == 25.0
+    with pytest.raises(PlanError, match="re-plan"):
+        plan.home_offset_m(488.0)
+    assert plan.keep_in is None
+    # The former companion hull: regions and start points, widened by 20 m.
+    for drone in plan.drones.values():
+        assert drone.patrol_window_s is None
+        assert drone.metrics is not None and drone.metrics.return_length_m == 0.0
+        assert plan.keep_in_clearance_m(*drone.start_m) >= 19.9
+        for knot in drone.trajectory.knots:
+            assert plan.in_keep_in(knot[1], knot[2])
+    assert not plan.in_keep_in(0.0, -200.0)
+    shifted = plan.drone(1).trajectory.shifted(10.0)
+    assert {k[3] for k in shifted.knots} == {30.0}
+    assert plan_digest(load_plan(V1_PLAN)) == plan_digest(plan)
