@@ -4,8 +4,10 @@ Accepted: a Polygon, a MultiPolygon, a Feature holding one, or a FeatureCollecti
 - Polygon and MultiPolygon features are the area (their union); their holes are not flown over.
 - A feature whose properties have `"no_fly": true` is a no-fly zone: it is taken out of the area
   and never flown over, even in transit.
-- Point features are drone start points; `"drone": <MAVLink system id>` in their properties says
-  which drone starts there (otherwise drones 1..N in the order of the points).
+- Point features are drone launch (start) points; `"drone": <MAVLink system id>` in their
+  properties says which drone launches there (otherwise drones 1..N in the order of the points).
+- Third coordinates, if every position has one, are heights in metres; `ground_altitude` takes
+  their mean as the site's ground elevation above mean sea level.
 
 Every problem is a `PlanError` whose message says what is wrong and whose `feature` says where
 (`features[2].geometry.coordinates[0][5]`, a lon/lat for a self-intersection).
@@ -33,6 +35,10 @@ logger = logging.getLogger(__name__)
 NO_FLY_PROPERTY = "no_fly"
 DRONE_PROPERTY = "drone"
 
+HEIGHT_SPREAD_WARN_M = 30.0
+"""GeoJSON heights that spread over more than this get a warning (one mean stands for a slope)."""
+MIN_GROUND_ALT_M, MAX_GROUND_ALT_M = -500.0, 9000.0
+
 LonLat = tuple[float, float]
 Ring = list[LonLat]
 
@@ -45,6 +51,10 @@ class GeoArea:
     """(where, [exterior, hole, ...]) per polygon of the area."""
     no_fly: list[tuple[str, list[Ring]]] = field(default_factory=list)
     starts: list[tuple[str, LonLat, int | None]] = field(default_factory=list)
+    positions: int = 0
+    """How many positions the file holds (area, no-fly zones and points)."""
+    heights_m: list[float] = field(default_factory=list)
+    """The third coordinates of those positions that have one."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,6 +68,8 @@ class LocalArea:
     no_fly: list[Polygon]
     starts: list[Point]
     start_sysids: list[int | None]
+    no_fly_where: list[str] = field(default_factory=list)
+    """Where each no-fly polygon comes from in the file (for error messages)."""
 
 
 def read_geojson(path: str | Path) -> GeoArea:
@@ -102,7 +114,81 @@ def parse_geojson(data: Any, source: str = "<geojson>") -> GeoArea:
         )
     if not out.areas:
         raise PlanError("no area: the GeoJSON holds no Polygon or MultiPolygon to fly over", source)
+    _collect_heights(data, source, out)
     return out
+
+
+def _collect_heights(data: dict[str, Any], source: str, out: GeoArea) -> None:
+    """Count the (already checked) positions, each ring's closing one excepted, and keep their
+    third coordinates."""
+    if data["type"] == "FeatureCollection":
+        geoms = [
+            (f"{source}: features[{i}]", f["geometry"]) for i, f in enumerate(data["features"])
+        ]
+    elif data["type"] == "Feature":
+        geoms = [(f"{source}: feature", data["geometry"])]
+    else:
+        geoms = [(f"{source}: geometry", data)]
+    for where, geom in geoms:
+        coords = geom["coordinates"]
+        if geom["type"] == "Point":
+            positions = [coords]
+        elif geom["type"] == "Polygon":  # a ring's closing position repeats its first
+            positions = [p for ring in coords for p in ring[:-1]]
+        else:
+            positions = [p for poly in coords for ring in poly for p in ring[:-1]]
+        for pos in positions:
+            out.positions += 1
+            if len(pos) >= 3:
+                height = float(pos[2])
+                if not math.isfinite(height):
+                    raise PlanError("a position's height is not finite", where)
+                out.heights_m.append(height)
+
+
+def ground_altitude(geo: GeoArea, given_m: float | None = None) -> tuple[float, list[str]]:
+    """The site's ground elevation above mean sea level (the plan's z = 0) and warning lines.
+
+    `given_m` (the command line's) wins; otherwise the mean of the GeoJSON's third coordinates
+    if every position has one; otherwise 0 m, with a warning that real sites are not at sea
+    level. PlanError for a value no site on Earth has.
+    """
+    warnings: list[str] = []
+    if given_m is not None:
+        ground_m = given_m
+    elif geo.heights_m and len(geo.heights_m) == geo.positions:
+        ground_m = sum(geo.heights_m) / len(geo.heights_m)
+        spread_m = max(geo.heights_m) - min(geo.heights_m)
+        warnings.append(
+            f"note: ground altitude {ground_m:.1f} m above sea level, the mean of the GeoJSON "
+            "heights (RFC 7946 says heights above the WGS84 ellipsoid, tens of metres from sea "
+            "level in places: if yours are, give --ground-alt-m)"
+        )
+        if spread_m > HEIGHT_SPREAD_WARN_M:
+            warnings.append(
+                f"warning: the GeoJSON heights spread over {spread_m:.0f} m "
+                f"({min(geo.heights_m):.0f} to {max(geo.heights_m):.0f} m): the plan's ground is "
+                "their mean, and a drone launched far above or below it will be refused; give "
+                "--ground-alt-m (the launch site's elevation)"
+            )
+    else:
+        partial = (
+            f" (only {len(geo.heights_m)} of {geo.positions} GeoJSON positions have a height)"
+            if geo.heights_m
+            else ""
+        )
+        ground_m = 0.0
+        warnings.append(
+            "warning: ground altitude 0 m above sea level: no --ground-alt-m and no heights in "
+            f"the GeoJSON{partial}; real sites are not at sea level, and the companion will "
+            "refuse a home that disagrees with the plan's ground: give --ground-alt-m"
+        )
+    if not (math.isfinite(ground_m) and MIN_GROUND_ALT_M <= ground_m <= MAX_GROUND_ALT_M):
+        raise PlanError(
+            f"ground altitude {ground_m} m is not a site's elevation above sea level "
+            f"({MIN_GROUND_ALT_M:g} to {MAX_GROUND_ALT_M:g} m)"
+        )
+    return ground_m, warnings
 
 
 def _feature(feat: Any, where: str, out: GeoArea) -> None:
@@ -219,10 +305,12 @@ def make_local(
     geo: GeoArea,
     origin: GeoPoint | None = None,
     starts: list[GeoPoint] | None = None,
+    ground_alt_m: float | None = None,
 ) -> LocalArea:
     """The area in a local tangent plane at `origin` (default: the centre of its bounds).
 
-    `starts` (from the command line) replace any start points in the GeoJSON.
+    `starts` (from the command line) replace any start points in the GeoJSON. `ground_alt_m`
+    (metres above mean sea level) is the origin's altitude if given.
     """
     all_pts = [p for _, rings in geo.areas for ring in rings for p in ring]
     lons = [p[0] for p in all_pts]
@@ -233,6 +321,8 @@ def make_local(
         _check_not_swapped(lons, lats, reference)
     if origin is None:
         origin = GeoPoint(0.5 * (min(lats) + max(lats)), 0.5 * (min(lons) + max(lons)), 0.0)
+    if ground_alt_m is not None:
+        origin = GeoPoint(origin.lat_deg, origin.lon_deg, ground_alt_m)
     plane = LocalTangentPlane(origin)
 
     def local(where: str, lon_lat: LonLat) -> Point:
@@ -261,15 +351,22 @@ def make_local(
             ", ".join(w for w, _ in geo.areas),
         )
     no_fly = [poly(w, r) for w, r in geo.no_fly]
+
+    # No tangent-plane radius check for launch points: the planner refuses one too far from the
+    # area (5 km) or from the origin, naming it.
+    def launch(lon_lat: LonLat) -> Point:
+        e, n, _ = plane.to_enu(GeoPoint(lon_lat[1], lon_lat[0], origin.alt_m))
+        return e, n
+
     if starts is not None:
-        start_pts: list[Point] = []
-        for i, s in enumerate(starts):
-            start_pts.append(local(f"--starts point {i + 1}", (s.lon_deg, s.lat_deg)))
+        start_pts = [launch((s.lon_deg, s.lat_deg)) for s in starts]
         sysids: list[int | None] = [None] * len(start_pts)
     else:
-        start_pts = [local(w, p) for w, p, _ in geo.starts]
+        start_pts = [launch(p) for _, p, _ in geo.starts]
         sysids = [s for _, _, s in geo.starts]
-    return LocalArea(origin, plane, area, no_fly, start_pts, sysids)
+    return LocalArea(
+        origin, plane, area, no_fly, start_pts, sysids, no_fly_where=[w for w, _ in geo.no_fly]
+    )
 
 
 def _check_not_swapped(lons: list[float], lats: list[float], reference: GeoPoint) -> None:
@@ -301,4 +398,28 @@ def parse_starts(text: str) -> list[GeoPoint]:
             raise PlanError(f"bad start point: {exc}", f"--starts point {i + 1}") from None
     if not out:
         raise PlanError("--starts holds no point (expected LAT,LON;LAT,LON;...)")
+    return out
+
+
+def parse_launch(text: str) -> list[GeoPoint]:
+    """`--launch` 'LAT,LON[;LAT,LON...]' (degrees, latitude first) as points at height 0 (the
+    ground altitude is `--ground-alt-m`); PlanError naming the bad one."""
+    out: list[GeoPoint] = []
+    parts = [p for p in text.split(";") if p.strip()]
+    for i, part in enumerate(parts):
+        where = f"--launch point {i + 1}"
+        values = [v.strip() for v in part.split(",")]
+        if len(values) != 2:
+            raise PlanError(f"bad launch point: expected LAT,LON, got {part.strip()!r}", where)
+        try:
+            lat, lon = (float(v) for v in values)
+            out.append(GeoPoint(lat, lon))
+        except ValueError:
+            raise PlanError(
+                f"bad launch point: expected numbers LAT,LON, got {part.strip()!r}", where
+            ) from None
+        except ConfigError as exc:
+            raise PlanError(f"bad launch point: {exc}", where) from None
+    if not out:
+        raise PlanError("--launch holds no point (expected LAT,LON[;LAT,LON...])")
     return out

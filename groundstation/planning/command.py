@@ -8,7 +8,13 @@ import sys
 import time
 from pathlib import Path
 
-from groundstation.planning.area_input import make_local, parse_starts, read_geojson
+from groundstation.planning.area_input import (
+    ground_altitude,
+    make_local,
+    parse_launch,
+    parse_starts,
+    read_geojson,
+)
 from groundstation.planning.outputs import write_plan_directory
 from groundstation.planning.planner import PlanOptions, PlanResult, plan_local
 from swarmcore.errors import ConfigError, PlanError
@@ -28,8 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         description=(
             "Partition a GeoJSON area (RFC 7946 lon,lat) into one equal-area region per drone "
             "and plan a boustrophedon coverage trajectory for each. Features with "
-            '"no_fly": true are no-fly zones; Point features are start points '
-            '(property "drone": sysid). See docs/planning.md.'
+            '"no_fly": true are no-fly zones; Point features are launch points '
+            '(property "drone": sysid). Heights in the plan are above the ground (--ground-alt-m, '
+            "above mean sea level) at each drone's launch point. See docs/planning.md."
         ),
     )
     p.add_argument("--area", required=True, type=Path, help="GeoJSON file of the area")
@@ -37,8 +44,38 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument("--out", required=True, type=Path, help="plan directory to create")
     p.add_argument("--force", action="store_true", help="replace a non-empty --out directory")
     p.add_argument("--sysids", help="drone MAVLink system ids, comma separated (default 1..N)")
-    p.add_argument("--starts", help="start points 'LAT,LON;LAT,LON;...' (replace GeoJSON points)")
-    p.add_argument("--origin", help="mission origin 'LAT,LON[,ALT]' (default: area centre)")
+    p.add_argument(
+        "--launch",
+        help=(
+            "launch points 'LAT,LON[;LAT,LON...]', one per drone in drone order, or one for all "
+            "(replace the GeoJSON points): each drone transits from it to its region and back"
+        ),
+    )
+    p.add_argument("--starts", help="the former name of --launch (one point per drone)")
+    p.add_argument(
+        "--ground-alt-m",
+        type=float,
+        help=(
+            "the site's ground elevation above mean sea level, m: the plan's z = 0 (default: the "
+            "mean of the GeoJSON heights if every position has one, else 0 with a warning)"
+        ),
+    )
+    p.add_argument(
+        "--home-alt-tolerance",
+        type=float,
+        default=d.home_alt_tolerance_m,
+        help="the companion refuses a home further than this above or below the ground, m",
+    )
+    p.add_argument(
+        "--keep-in-margin",
+        type=float,
+        default=d.keep_in_margin_m,
+        help="the keep-in reaches this far beyond the area, m",
+    )
+    p.add_argument(
+        "--origin",
+        help="mission origin 'LAT,LON[,ALT]' (default: area centre; ALT = --ground-alt-m)",
+    )
     p.add_argument("--mission-id", help="mission id (default: random)")
     p.add_argument("--altitude", type=float, default=d.altitude_m, help="patrol altitude, m")
     p.add_argument(
@@ -130,6 +167,28 @@ def summary_table(result: PlanResult) -> str:
     return "\n".join(rows)
 
 
+def _ground_alt(args: argparse.Namespace, origin: GeoPoint | None) -> float | None:
+    """--ground-alt-m, or the ALT of --origin LAT,LON,ALT (both: they must agree), or None."""
+    origin_alt = origin.alt_m if origin is not None and args.origin.count(",") == 2 else None
+    given: float | None = args.ground_alt_m
+    if given is not None and origin_alt is not None and given != origin_alt:
+        raise PlanError(
+            f"--ground-alt-m {given:g} and the --origin altitude {origin_alt:g} differ: give the "
+            "ground altitude once"
+        )
+    return given if given is not None else origin_alt
+
+
+def _launch_points(args: argparse.Namespace) -> tuple[list[GeoPoint] | None, bool]:
+    """(--launch or --starts points, whether one point is for every drone)."""
+    if args.launch is not None and args.starts is not None:
+        raise PlanError("give --launch or --starts (its former name), not both")
+    if args.launch is not None:
+        points = parse_launch(args.launch)
+        return points, len(points) == 1
+    return (parse_starts(args.starts) if args.starts else None), False
+
+
 def run(args: argparse.Namespace) -> int:
     """Plan and write the plan directory; PlanError for any bad input (nothing written)."""
     t0 = time.monotonic()
@@ -138,8 +197,11 @@ def run(args: argparse.Namespace) -> int:
         origin: GeoPoint | None = parse_lat_lon_alt(args.origin) if args.origin else None
     except ConfigError as exc:
         raise PlanError(f"bad --origin: {exc}") from None
-    starts_geo = parse_starts(args.starts) if args.starts else None
-    local = make_local(geo, origin, starts_geo)
+    ground_m, warnings = ground_altitude(geo, _ground_alt(args, origin))
+    starts_geo, one_for_all = _launch_points(args)
+    if one_for_all and starts_geo is not None and args.drones is not None:
+        starts_geo = starts_geo * args.drones
+    local = make_local(geo, origin, starts_geo, ground_alt_m=ground_m)
     sysids = _sysids(args.sysids)
     starts = local.starts or None
     given = [s for s in local.start_sysids if s is not None]
@@ -150,8 +212,13 @@ def run(args: argparse.Namespace) -> int:
     n = args.drones
     if n is None:
         if starts is None:
-            raise PlanError("give --drones N (or start points, one per drone)")
+            raise PlanError("give --drones N (or launch points, one per drone)")
         n = len(starts)
+    if args.launch is not None and starts is not None and len(starts) != n:
+        raise PlanError(
+            f"--launch has {len(starts)} points for {n} drones: give one per drone (in drone "
+            "order) or one for all"
+        )
     opts = PlanOptions(
         altitude_m=args.altitude,
         altitude_band_half_m=args.altitude_band,
@@ -169,12 +236,24 @@ def run(args: argparse.Namespace) -> int:
         confirmation_frames=args.confirm_frames,
         camera_frame_rate_hz=args.frame_rate,
         mission_id=args.mission_id,
+        home_alt_tolerance_m=args.home_alt_tolerance,
+        keep_in_margin_m=args.keep_in_margin,
     )
     progress = _Progress(not args.quiet)
     result = plan_local(
-        local.area, local.no_fly, n, local.origin, opts, starts, sysids, progress=progress
+        local.area,
+        local.no_fly,
+        n,
+        local.origin,
+        opts,
+        starts,
+        sysids,
+        progress=progress,
+        no_fly_names=local.no_fly_where,
     )
     out = write_plan_directory(result, local.plane, args.out, force=args.force)
+    for line in warnings:  # after success: a failure stays one line
+        print(f"groundstation plan: {line}", file=sys.stderr)
     if not args.quiet:
         print(summary_table(result))
         print(

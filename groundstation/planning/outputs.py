@@ -62,7 +62,8 @@ def polygon_lonlat(plane: LocalTangentPlane, poly: Polygon) -> list[list[list[fl
 
 
 def feature_collection(result: PlanResult, plane: LocalTangentPlane) -> dict[str, Any]:
-    """Regions (Polygon) and paths (LineString), each with a `drone` property, in WGS84."""
+    """Regions (Polygon) and paths (LineString, transits included), each with a `drone`
+    property, and the swarm's keep-in (Polygon, `"kind": "keep_in"`), in WGS84."""
     features: list[dict[str, Any]] = []
     for d in result.drones:
         m = d.metrics
@@ -75,7 +76,7 @@ def feature_collection(result: PlanResult, plane: LocalTangentPlane) -> dict[str
         )
     for d in result.drones:
         m = d.metrics
-        pts = simplify(d.coverage.waypoints)
+        pts = simplify(d.path or d.coverage.waypoints)
         if len(pts) == 1:
             pts = [pts[0], pts[0]]
         features.append(
@@ -94,14 +95,27 @@ def feature_collection(result: PlanResult, plane: LocalTangentPlane) -> dict[str
                 },
             }
         )
+    if result.keep_in is not None:
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"kind": "keep_in"},
+                "geometry": {
+                    "type": "Polygon",
+                    "coordinates": polygon_lonlat(plane, result.keep_in),
+                },
+            }
+        )
     return {"type": "FeatureCollection", "features": features}
 
 
 def qgc_plan(result: PlanResult, sysid: int, plane: LocalTangentPlane) -> dict[str, Any]:
     """A QGroundControl .plan (JSON, version 1) with the drone's path as waypoints.
 
-    Items: a takeoff to the patrol altitude at the start, then one waypoint per corner of the
-    path (relative altitude). The no-fly zones go into the geofence as exclusion polygons.
+    Items: a takeoff to the patrol altitude at the launch point, then one waypoint per corner of
+    the path, transits included (altitude relative to home). The no-fly zones go into the
+    geofence as exclusion polygons, the keep-in as the inclusion polygon. The planned home's
+    altitude is the plan's ground (above mean sea level).
     """
     d = next(d for d in result.drones if d.sysid == sysid)
     params = result.plan.parameters
@@ -123,7 +137,7 @@ def qgc_plan(result: PlanResult, sysid: int, plane: LocalTangentPlane) -> dict[s
         }
 
     items.append(item(_MAV_CMD_NAV_TAKEOFF, home.lat_deg, home.lon_deg))
-    for x, y in simplify(d.coverage.waypoints):
+    for x, y in simplify(d.path or d.coverage.waypoints):
         lon, lat = _lonlat(plane, x, y)
         items.append(item(_MAV_CMD_NAV_WAYPOINT, lat, lon))
     fences = [
@@ -134,6 +148,16 @@ def qgc_plan(result: PlanResult, sysid: int, plane: LocalTangentPlane) -> dict[s
         }
         for p in result.no_fly
     ]
+    if result.keep_in is not None:
+        fences.append(
+            {
+                "inclusion": True,
+                "version": 1,
+                "polygon": [
+                    [lat, lon] for lon, lat in polygon_lonlat(plane, result.keep_in)[0][:-1]
+                ],
+            }
+        )
     return {
         "fileType": "Plan",
         "version": 1,
@@ -154,7 +178,8 @@ def qgc_plan(result: PlanResult, sysid: int, plane: LocalTangentPlane) -> dict[s
 
 
 def draw_preview(result: PlanResult, path: Path) -> None:
-    """PNG of the partition (one colour per drone), no-fly zones, paths and start points."""
+    """PNG of the partition (one colour per drone), no-fly zones, paths, launch points and the
+    keep-in (dashed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -178,7 +203,7 @@ def draw_preview(result: PlanResult, path: Path) -> None:
     for i, d in enumerate(result.drones):
         colour = cmap(i % 20)
         ax.add_patch(patch(d.region, facecolor=colour, alpha=0.35, edgecolor="black", lw=0.6))
-        xs, ys = zip(*d.coverage.waypoints, strict=True)
+        xs, ys = zip(*(d.path or d.coverage.waypoints), strict=True)
         ax.plot(xs, ys, color=colour, lw=0.9)
         ax.plot([d.start[0]], [d.start[1]], marker="^", color="black", ms=4)
         if len(result.drones) <= 40:
@@ -186,6 +211,8 @@ def draw_preview(result: PlanResult, path: Path) -> None:
             ax.annotate(str(d.sysid), (c.x, c.y), ha="center", va="center", fontsize=8)
     for p in result.no_fly:
         ax.add_patch(patch(p, facecolor="none", edgecolor="red", hatch="///", lw=0.8))
+    if result.keep_in is not None:
+        ax.add_patch(patch(result.keep_in, facecolor="none", edgecolor="grey", ls="--", lw=0.8))
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.set_xlabel("east (m)")

@@ -1,4 +1,12 @@
-"""The mission planner in the local frame: flyable area -> regions -> trajectories -> a Plan."""
+"""The mission planner in the local frame: flyable area -> regions -> trajectories -> a Plan.
+
+With launch points (`starts`, one per drone) each drone's trajectory is: a transit from its launch
+point to the entry of its coverage path, the coverage path, and a transit back to the launch
+point, all at the patrol height; the transits are shortest paths in the free space outside every
+no-fly zone and hole (a straight line where nothing is in the way). The plan's keep-in is the
+area (holes filled) widened by `keep_in_margin_m` plus a corridor of `corridor_half_width_m`
+around every transit.
+"""
 
 from __future__ import annotations
 
@@ -12,17 +20,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 from scipy.optimize import linear_sum_assignment
+from shapely.geometry import LineString, Polygon, box
 from shapely.geometry import Point as ShapelyPoint
-from shapely.geometry import Polygon, box
 from shapely.geometry.base import BaseGeometry
 
 from groundstation.planning.camera import Footprint, footprint
 from groundstation.planning.coverage import CoveragePath, plan_coverage, swept_area
 from groundstation.planning.partition import partition, polygons_of
 from groundstation.planning.routing import Point, Router
-from groundstation.planning.timing import knots_for_path
+from groundstation.planning.timing import knots_for_path, stop_time_s
 from swarmcore.errors import PlanError
-from swarmcore.geodesy import GeoPoint
+from swarmcore.geodesy import MAX_TANGENT_PLANE_RADIUS_M, GeoPoint
 from swarmcore.plan import (
     DronePlan,
     Metrics,
@@ -61,6 +69,14 @@ class PlanOptions:
     confirmation_frames: int = 5
     camera_frame_rate_hz: float = 10.0
     mission_id: str | None = None
+    home_alt_tolerance_m: float = 25.0
+    """Written into the plan: the companion refuses a home further above or below the ground."""
+    keep_in_margin_m: float = 20.0
+    """The keep-in reaches this far beyond the area."""
+    corridor_half_width_m: float = 20.0
+    """The keep-in holds this much on either side of every transit leg."""
+    max_launch_distance_m: float = 5000.0
+    """A launch point further than this from the area is refused."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,6 +87,17 @@ class DroneResult:
     coverage: CoveragePath
     trajectory: Trajectory
     metrics: Metrics
+    path: list[Point] = field(default_factory=list)
+    """The whole flown path: transit out, coverage, transit back (the coverage path's waypoints
+    and the return leg)."""
+    return_leg: list[Point] = field(default_factory=list)
+    """The transit back to the launch point (empty without one), from the last lane's end."""
+
+    @property
+    def transit_legs(self) -> list[list[Point]]:
+        """The transit polylines (out and back), each from or to the launch point."""
+        out = self.coverage.waypoints[: self.coverage.entry_vertices]
+        return [leg for leg in (out, self.return_leg) if len(leg) >= 2]
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +107,7 @@ class PlanResult:
     footprint: Footprint
     totals: Metrics
     no_fly: list[Polygon] = field(default_factory=list)
+    keep_in: Polygon | None = None
 
 
 def _check_options(opts: PlanOptions, fp: Footprint) -> None:
@@ -91,6 +119,12 @@ def _check_options(opts: PlanOptions, fp: Footprint) -> None:
         "sigma_CA": opts.sigma_ca_m,
         "orbit rate": opts.orbit_rate_deg_s,
         "camera frame rate": opts.camera_frame_rate_hz,
+    }
+    positive |= {
+        "home altitude tolerance": opts.home_alt_tolerance_m,
+        "keep-in margin": opts.keep_in_margin_m,
+        "corridor half-width": opts.corridor_half_width_m,
+        "largest launch distance": opts.max_launch_distance_m,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
@@ -135,11 +169,66 @@ def _assign(regions: list[Polygon], starts: list[Point]) -> list[int]:
 def _free_space(
     area: Polygon, no_fly: BaseGeometry, starts: list[Point], margin_m: float
 ) -> BaseGeometry:
+    """A box around the area, the start points and the no-fly zones (so a route may go round
+    a zone that reaches outside the area), without the no-fly zones."""
     pts = [*area.exterior.coords, *starts]
+    if not no_fly.is_empty:
+        minx, miny, maxx, maxy = no_fly.bounds
+        pts.extend([(minx, miny), (maxx, maxy)])
     xs = [p[0] for p in pts]
     ys = [p[1] for p in pts]
     env = box(min(xs) - margin_m, min(ys) - margin_m, max(xs) + margin_m, max(ys) + margin_m)
     return env.difference(no_fly)
+
+
+def _check_launches(
+    starts: list[Point],
+    sysids: list[int],
+    flyable: Polygon,
+    area: Polygon,
+    no_fly: list[Polygon],
+    no_fly_names: list[str] | None,
+    max_distance_m: float,
+) -> None:
+    """PlanError for a launch point inside a no-fly zone or hole, or too far from the area."""
+    names = no_fly_names if no_fly_names is not None and len(no_fly_names) == len(no_fly) else None
+    for i, s in enumerate(starts):
+        what = f"launch point {i + 1} (drone {sysids[i]})"
+        pt = ShapelyPoint(s)
+        for j, zone in enumerate(no_fly):
+            if zone.contains(pt):
+                raise PlanError(
+                    f"{what} is inside a no-fly zone", names[j] if names else f"no-fly zone {j + 1}"
+                )
+        for j, hole in enumerate(area.interiors):
+            if Polygon(hole).contains(pt):
+                raise PlanError(f"{what} is inside hole {j + 1} of the area (never flown over)")
+        distance_m = float(flyable.distance(pt))
+        if distance_m > max_distance_m:
+            raise PlanError(
+                f"{what} is {distance_m / 1000:.1f} km from the area, more than "
+                f"{max_distance_m / 1000:g} km"
+            )
+        if math.hypot(*s) > MAX_TANGENT_PLANE_RADIUS_M:
+            raise PlanError(
+                f"{what} is {math.hypot(*s) / 1000:.1f} km from the mission origin, more than a "
+                f"local tangent plane holds ({MAX_TANGENT_PLANE_RADIUS_M / 1000:g} km)"
+            )
+
+
+def _keep_in(area: Polygon, legs: list[list[Point]], opts: PlanOptions) -> Polygon:
+    """The area (holes filled) widened by the margin, plus a corridor around every transit leg;
+    a simple polygon (any hole the corridors enclose is filled too)."""
+    shapes: list[BaseGeometry] = [Polygon(area.exterior).buffer(opts.keep_in_margin_m, 4)]
+    shapes.extend(LineString(leg).buffer(opts.corridor_half_width_m, 4) for leg in legs)
+    union = shapely.union_all(shapes)
+    if not isinstance(union, Polygon):  # every transit ends in the area: cannot happen
+        raise PlanError("the keep-in (area plus transit corridors) is not one polygon")
+    # Overlapping round caps leave vertices millimetres apart: dropped (moves the edge < 1 cm).
+    filled = Polygon(union.exterior).simplify(0.01, preserve_topology=True)
+    assert isinstance(filled, Polygon)
+    keep_in = _snap(filled)
+    return keep_in if keep_in.is_valid else filled
 
 
 def _path_length(points: list[Point]) -> float:
@@ -155,12 +244,15 @@ def plan_local(
     starts: list[Point] | None = None,
     sysids: list[int] | None = None,
     progress: Progress | None = None,
+    no_fly_names: list[str] | None = None,
 ) -> PlanResult:
     """Plan a mission over `area` (mission ENU metres) minus the `no_fly` polygons.
 
-    `starts` (one per drone, in the order of `sysids`) are the drones' start points; without
-    them each drone starts at the entry of its coverage path and regions are given to the
-    drones from west to east.
+    `starts` (one per drone, in the order of `sysids`) are the drones' launch points: each
+    trajectory begins with a transit from it and ends with a transit back to it. Without them
+    each drone starts at the entry of its coverage path and regions are given to the drones from
+    west to east. `origin.alt_m` is the ground elevation above mean sea level (the plan's z = 0).
+    `no_fly_names` (one per `no_fly` polygon) name them in errors.
     """
     opts = options
     fp = footprint(opts.altitude_m, opts.camera_fov_deg, opts.gimbal_pitch_deg)
@@ -186,9 +278,9 @@ def plan_local(
             f"({fp_area:.0f} m^2 at {opts.altitude_m} m)"
         )
     if starts is not None:
-        for i, s in enumerate(starts):
-            if blocked.contains(ShapelyPoint(s)):
-                raise PlanError(f"start point {i + 1} (drone {sysids[i]}) is inside a no-fly zone")
+        _check_launches(
+            starts, sysids, flyable, area, no_fly, no_fly_names, opts.max_launch_distance_m
+        )
 
     # On a 0.1 mm grid (what the plan stores) shared cut edges are exactly shared, which keeps
     # later overlay operations (coverage, metrics, users' GIS) robust.
@@ -204,19 +296,24 @@ def plan_local(
     entry_router: Router | None = None
     if starts is not None and not blocked.is_empty:
         free = _free_space(flyable, blocked, starts, 2.0 * fp.swath_m + 10.0)
-        entry_router = Router(_component_with_all(free, starts))
+        entry_router = Router(_component_with_all(free, starts, flyable))
 
     drones: list[DroneResult] = []
+    window_of: dict[int, tuple[float, float]] = {}
     for i, sysid in enumerate(sysids):
         start = starts[i] if starts is not None else None
-        drones.append(
-            _plan_drone(sysid, regions[region_of[i]], start, fp, spacing_m, opts, entry_router)
+        drone, window = _plan_drone(
+            sysid, regions[region_of[i]], start, fp, spacing_m, opts, entry_router
         )
+        drones.append(drone)
+        window_of[sysid] = window
         if progress is not None:
             progress("coverage", i + 1, n_drones)
 
     params = MissionParameters(
         altitude_m=opts.altitude_m,
+        altitude_reference="launch",
+        home_alt_tolerance_m=opts.home_alt_tolerance_m,
         camera_fov_deg=opts.camera_fov_deg,
         gimbal_pitch_deg=opts.gimbal_pitch_deg,
         side_overlap=opts.side_overlap,
@@ -239,10 +336,12 @@ def plan_local(
         max(0.0, opts.altitude_m - opts.altitude_band_half_m),
         opts.altitude_m + opts.altitude_band_half_m,
     )
+    keep_in = _keep_in(area, [leg for d in drones for leg in d.transit_legs], opts)
     plan = Plan(
         mission_id=opts.mission_id or uuid.uuid4().hex[:12],
         origin=Origin.from_geopoint(origin),
         parameters=params,
+        keep_in=_polygon_enu(keep_in),
         drones={
             d.sysid: DronePlan(
                 sysid=d.sysid,
@@ -251,12 +350,13 @@ def plan_local(
                 altitude_band_m=band,
                 start_m=(round(d.start[0], 4), round(d.start[1], 4)),
                 trajectory=d.trajectory,
+                patrol_window_s=window_of[d.sysid],
                 metrics=d.metrics,
             )
             for d in drones
         },
     )
-    return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all)
+    return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in)
 
 
 def _flyable(area: Polygon, no_fly: list[Polygon]) -> tuple[BaseGeometry, Polygon]:
@@ -282,32 +382,51 @@ def _plan_drone(
     spacing_m: float,
     opts: PlanOptions,
     entry_router: Router | None,
-) -> DroneResult:
+) -> tuple[DroneResult, tuple[float, float]]:
+    """The drone's plan and its patrol window (when it reaches its first lane, leaves its last)."""
     cov = plan_coverage(region, fp, spacing_m, start, entry_router)
+    first = cov.waypoints[max(cov.entry_vertices - 1, 0)]
+    last = cov.waypoints[-1]
+    back: list[Point] = []
+    if start is not None and math.dist(last, start) > 1e-6:
+        back = entry_router.path(last, start) if entry_router else [last, start]
+    path = [*cov.waypoints, *back[1:]]
     knots, turns = knots_for_path(
-        cov.waypoints,
+        path,
         opts.altitude_m,
         opts.cruise_speed_m_s,
         opts.max_accel_m_s2,
         math.radians(opts.yaw_rate_deg_s),
+        stops=(first, last),
     )
     traj = Trajectory(knots=knots)
+    window = (stop_time_s(knots, first), stop_time_s(knots, last, last=True))
     area_m2 = float(region.area)
     entry_m = _path_length(cov.waypoints[: cov.entry_vertices])
+    back_m = _path_length(back)
     total_m = traj.length_m()
     covered = float(region.intersection(swept_area(cov.waypoints, fp)).area) / area_m2
     metrics = Metrics(
         area_m2=round(area_m2, 3),
         path_length_m=round(total_m, 3),
         entry_length_m=round(entry_m, 3),
+        return_length_m=round(back_m, 3),
         turns=turns,
         flight_time_s=round(traj.duration_s, 3),
         covered_fraction=round(covered, 6),
-        path_ratio=round((total_m - entry_m) / (area_m2 / spacing_m), 4),
+        path_ratio=round((total_m - entry_m - back_m) / (area_m2 / spacing_m), 4),
     )
-    return DroneResult(
-        sysid, region, start if start is not None else cov.waypoints[0], cov, traj, metrics
+    result = DroneResult(
+        sysid,
+        region,
+        start if start is not None else cov.waypoints[0],
+        cov,
+        traj,
+        metrics,
+        path,
+        back,
     )
+    return result, window
 
 
 def _snap(poly: Polygon) -> Polygon:
@@ -319,26 +438,30 @@ def _snap(poly: Polygon) -> Polygon:
     return Polygon(snapped.exterior.coords, [h.coords for h in snapped.interiors])
 
 
-def _component_with_all(free: BaseGeometry, starts: list[Point]) -> Polygon:
-    parts = polygons_of(free)
-    for part in parts:
-        if all(part.buffer(1e-6).covers(ShapelyPoint(s)) for s in starts):
+def _component_with_all(free: BaseGeometry, starts: list[Point], flyable: Polygon) -> Polygon:
+    """The part of the free space that holds every launch point and the flyable area."""
+    inside = flyable.representative_point()
+    for part in polygons_of(free):
+        grown = part.buffer(1e-6)
+        if grown.covers(inside) and all(grown.covers(ShapelyPoint(s)) for s in starts):
             return part
-    raise PlanError("the no-fly zones wall some start points off from the area")
+    raise PlanError("the no-fly zones wall some launch points off from the area")
 
 
 def _totals(drones: list[DroneResult], spacing_m: float) -> Metrics:
     area = sum(d.metrics.area_m2 for d in drones)
     length = sum(d.metrics.path_length_m for d in drones)
     entry = sum(d.metrics.entry_length_m for d in drones)
+    back = sum(d.metrics.return_length_m for d in drones)
     return Metrics(
         area_m2=round(area, 3),
         path_length_m=round(length, 3),
         entry_length_m=round(entry, 3),
+        return_length_m=round(back, 3),
         turns=sum(d.metrics.turns for d in drones),
         flight_time_s=max(d.metrics.flight_time_s for d in drones),
         covered_fraction=round(
             sum(d.metrics.covered_fraction * d.metrics.area_m2 for d in drones) / area, 6
         ),
-        path_ratio=round((length - entry) / (area / spacing_m), 4),
+        path_ratio=round((length - entry - back) / (area / spacing_m), 4),
     )

@@ -12,6 +12,7 @@ and the acceleration never exceeds `max_accel_m_s2` (up to the rounding of the s
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 
 from groundstation.planning.routing import Point
 from swarmcore.frames import wrap_pi
@@ -20,11 +21,12 @@ from swarmcore.plan import Knot
 COLLINEAR_M = 1e-3
 
 
-def simplify(points: list[Point]) -> list[Point]:
+def simplify(points: list[Point], keep: Collection[Point] = ()) -> list[Point]:
     """The path without repeated points and without collinear corners.
 
     A corner is dropped only if it lies within `COLLINEAR_M` of the straight line that replaces
-    it (dropping a real corner could cut across a no-fly zone's edge).
+    it (dropping a real corner could cut across a no-fly zone's edge), and never if it is one of
+    `keep` (a point where the drone must stop, e.g. where a transit meets the coverage path).
     """
     pts: list[Point] = []
     for p in points:
@@ -33,7 +35,7 @@ def simplify(points: list[Point]) -> list[Point]:
     out: list[Point] = pts[:1]
     for i in range(1, len(pts) - 1):
         a, b, c = out[-1], pts[i], pts[i + 1]
-        if _off_chord_m(a, b, c) > COLLINEAR_M:
+        if b in keep or _off_chord_m(a, b, c) > COLLINEAR_M:
             out.append(b)
     if len(pts) > 1:
         out.append(pts[-1])
@@ -60,13 +62,15 @@ def knots_for_path(
     yaw_rate_rad_s: float,
     t0_s: float = 0.0,
     digits: int = 4,
+    stops: Collection[Point] = (),
 ) -> tuple[list[Knot], int]:
     """Knots [t, x, y, z, psi, speed] for flying `points` at `altitude_m`; also the turn count.
 
-    Values are rounded to `digits` decimals (0.1 mm, 0.1 ms): the trajectory's evaluator keeps
-    position continuous whatever the rounding.
+    The drone stops at every corner and at every point of `stops` (kept even where the path runs
+    straight on: `stop_times` finds when it is there). Values are rounded to `digits` decimals
+    (0.1 mm, 0.1 ms): the trajectory's evaluator keeps position continuous whatever the rounding.
     """
-    pts = simplify(points)
+    pts = simplify(points, stops)
     z = altitude_m
     if len(pts) == 1:
         x, y = pts[0]
@@ -123,3 +127,16 @@ def knots_for_path(
             t += t_half
             add(t, p1, psi, 0.0)
     return knots, turns
+
+
+def stop_time_s(knots: list[Knot], point: Point, last: bool = False, digits: int = 4) -> float:
+    """When the drone arrives at `point` (one of `knots_for_path`'s `stops`, where it stands
+    still): the first arrival, or with `last` the arrival of its last stay there."""
+    target = (round(float(point[0]), digits), round(float(point[1]), digits))
+    at = [i for i, k in enumerate(knots) if (k[1], k[2]) == target and k[5] == 0.0]
+    if not at:
+        raise ValueError(f"the trajectory never stops at {point}")
+    i = at[-1] if last else at[0]
+    while last and i > 0 and i - 1 in at:
+        i -= 1
+    return knots[i][0]

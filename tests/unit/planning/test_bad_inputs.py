@@ -151,8 +151,8 @@ def run_bad(
                 point_m(0, -50),
                 point_m(50, -50),
             ),
-            "start point 1 (drone 1) is inside a no-fly zone",
-            "",
+            "launch point 1 (drone 1) is inside a no-fly zone",
+            "features[1].geometry",
         ),
         (fc(FIELD, point_m(0, -50), point_m(50, -50)), "2 start points for 3 drones", ""),
         (

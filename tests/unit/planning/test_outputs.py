@@ -67,25 +67,24 @@ def test_hillside_plan_directory(tmp_path: Path) -> None:
 
     fc = json.loads((out / "plan.geojson").read_text())
     assert fc["type"] == "FeatureCollection"
-    regions = {
-        f["properties"]["drone"]: f for f in fc["features"] if f["geometry"]["type"] == "Polygon"
-    }
-    paths = {
-        f["properties"]["drone"]: f for f in fc["features"] if f["geometry"]["type"] == "LineString"
-    }
+    by_kind: dict[str, dict[int, dict[str, object]]] = {}
+    for f in fc["features"]:
+        by_kind.setdefault(f["properties"]["kind"], {})[f["properties"].get("drone", 0)] = f
+    regions, paths = by_kind["region"], by_kind["path"]
     assert sorted(regions) == sorted(paths) == [1, 2, 3, 4]
+    assert sorted(by_kind["keep_in"]) == [0]  # one for the swarm, no drone property
 
     def local_ring(ring: list[list[float]]) -> list[tuple[float, float]]:
         return [plane.to_enu(GeoPoint(lat, lon, plan.origin.alt_m))[:2] for lon, lat in ring]
 
     for sysid, feat in regions.items():
-        rings = feat["geometry"]["coordinates"]
+        rings = feat["geometry"]["coordinates"]  # type: ignore[index]
         assert all(r[0] == r[-1] for r in rings)  # RFC 7946: closed rings
         back = Polygon(local_ring(rings[0]), [local_ring(r) for r in rings[1:]])
         assert back.exterior.is_ccw  # right-hand rule
         region = plan.drones[sysid].region[0].as_shapely()
         assert back.symmetric_difference(region).area < 1e-3 * region.area
-        line = LineString(local_ring(paths[sysid]["geometry"]["coordinates"]))
+        line = LineString(local_ring(paths[sysid]["geometry"]["coordinates"]))  # type: ignore[index]
         blocked = [z.as_shapely() for z in plan.drones[sysid].no_fly]
         assert in_interior_length(line, blocked, margin_m=0.05) == 0.0
 
@@ -99,7 +98,8 @@ def test_hillside_plan_directory(tmp_path: Path) -> None:
     lat, lon = items[1]["params"][4:6]
     assert 42.5 < lat < 42.7 and 13.2 < lon < 13.4  # lat, lon order in QGC items
     fences = qgc["geoFence"]["polygons"]
-    assert len(fences) == 3 and not any(f["inclusion"] for f in fences)
+    # The three no-fly zones excluded, the keep-in included.
+    assert [f["inclusion"] for f in fences] == [False, False, False, True]
     assert qgc["mission"]["plannedHomePosition"][:2] == pytest.approx(
         [starts[2][1], starts[2][0]], abs=1e-7
     )

@@ -99,5 +99,10 @@ def test_paper_case_from_the_command_line(
     assert (out / "preview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     fc = json.loads((out / "plan.geojson").read_text())
     assert fc["type"] == "FeatureCollection"
-    kinds = sorted((f["properties"]["drone"], f["geometry"]["type"]) for f in fc["features"])
-    assert kinds == [(s, t) for s in (1, 2, 3) for t in ("LineString", "Polygon")]
+    kinds = sorted(
+        (f["properties"].get("drone", 0), f["properties"]["kind"], f["geometry"]["type"])
+        for f in fc["features"]
+    )
+    assert kinds == [(0, "keep_in", "Polygon")] + [
+        (s, k, t) for s in (1, 2, 3) for k, t in (("path", "LineString"), ("region", "Polygon"))
+    ]
