@@ -2,7 +2,8 @@
 
     sim_vehicle_stub --sysid 1 --autopilot px4 --link udpout:127.0.0.1:14540 --home 42.0,12.0,0
                      [--speedup K] [--signing-key HEX] [--truth-log PATH] [--ready-after-s S]
-                     [--offboard-loss-s S] [--guided-timeout-s S] [--battery-mah MAH]
+                     [--offboard-loss-s S] [--px4-set-mode-double-ack] [--guided-timeout-s S]
+                     [--battery-mah MAH]
                      [--wind-speed-m-s V --wind-seed N] [--gps-noise-m SIGMA --gps-seed N]
                      [--param NAME=VALUE ...]
 
@@ -77,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds until the position estimate is ready")
     p.add_argument("--offboard-loss-s", type=_non_negative, default=None,
                    help="PX4 COM_OF_LOSS_T")
+    p.add_argument("--px4-set-mode-double-ack", action="store_true",
+                   help="answer DO_SET_MODE twice (ACCEPTED, then the result), as PX4 main "
+                        "did before its PR #27343")
     p.add_argument("--guided-timeout-s", type=_positive, default=None,
                    help="ArduPilot GUID_TIMEOUT")
     p.add_argument("--battery-mah", type=_positive, default=None, help="battery capacity")
@@ -119,6 +123,8 @@ def config_from_args(args: argparse.Namespace) -> tuple[StubConfig, RunOptions]:
         if args.autopilot != "px4":
             raise ConfigError("--offboard-loss-s applies to --autopilot px4")
         params["COM_OF_LOSS_T"] = args.offboard_loss_s
+    if args.px4_set_mode_double_ack and args.autopilot != "px4":
+        raise ConfigError("--px4-set-mode-double-ack applies to --autopilot px4")
     if args.guided_timeout_s is not None:
         if args.autopilot != "ardupilot":
             raise ConfigError("--guided-timeout-s applies to --autopilot ardupilot")
@@ -138,6 +144,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[StubConfig, RunOptions]:
         ready_after_s=args.ready_after_s, wind_speed_m_s=args.wind_speed_m_s,
         wind_seed=args.wind_seed, gps_noise_m=args.gps_noise_m, gps_seed=args.gps_seed,
         params=params, limits=KinematicLimits(),
+        px4_set_mode_double_ack=args.px4_set_mode_double_ack,
     )
     # the parameter ranges are checked by building the parameter store once
     from sim_vehicle_stub.params import ParamStore

@@ -93,7 +93,8 @@ _I, _F = ParamType.INT32, ParamType.REAL32
 # Parameters shared in meaning, named as each autopilot names them. Units as the autopilot uses.
 PX4_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OF_LOSS_T", 1.0, _F, 0.0, 60.0, "offboard loss timeout, s"),
-    ParamSpec("COM_OBL_RC_ACT", 0, _I, 0, 7, "offboard loss action (stub: always hold)"),
+    ParamSpec("COM_OBL_RC_ACT", 0, _I, 0, 7,
+              "offboard loss: 0-2 (need RC: RTL here) 3 RTL, 4 land, 5 hold, 6-7 motors off"),
     ParamSpec("COM_DISARM_LAND", 2.0, _F, -1.0, 20.0, "auto-disarm after landing, s"),
     ParamSpec("COM_DISARM_PRFLT", 10.0, _F, -1.0, 60.0, "auto-disarm if not taking off, s"),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, _F, 0.0, 200.0, "default takeoff height, m"),

@@ -18,7 +18,6 @@ import logging
 import math
 import random
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -50,8 +49,15 @@ _log = logging.getLogger(__name__)
 _M = mavlink2
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that overrides the checks
-OFFBOARD_STREAM_WINDOW_S = 1.0
-OFFBOARD_MIN_RATE_HZ = 2.0
+# PX4 acts on a lost offboard signal this long after COM_OF_LOSS_T has run out (measured on PX4
+# SITL with the default parameters: AUTO.RTL 1.1-1.5 s after the last setpoint, COM_OF_LOSS_T 1 s).
+PX4_FAILSAFE_REACTION_S = 0.3
+# COM_OBL_RC_ACT -> the mode PX4 ends in without RC (0-2 ask for POSCTL/ALTCTL/STABILIZED, which
+# cannot run without RC: PX4 falls back to its RC-loss action, NAV_RCL_ACT = Return; measured).
+PX4_OFFBOARD_LOSS_MODES: dict[int, str | None] = {
+    0: "AUTO.RTL", 1: "AUTO.RTL", 2: "AUTO.RTL", 3: "AUTO.RTL", 4: "AUTO.LAND", 5: "AUTO.LOITER",
+    6: None, 7: None,  # 6 terminate, 7 disarm: motors off
+}
 MAX_SETPOINT_SPEED_M_S = 50.0
 MAX_SETPOINT_DISTANCE_M = 100_000.0
 MAX_SETPOINT_YAW_RATE_RAD_S = 20.0
@@ -107,6 +113,9 @@ class StubConfig:
     gps_seed: int = 0
     params: dict[str, float] = field(default_factory=dict)
     limits: KinematicLimits = field(default_factory=KinematicLimits)
+    # PX4 main between PR #24704 and its fix #27343 (2026-05) acked DO_SET_MODE twice: ACCEPTED
+    # from mavlink_receiver at once, then Commander's verdict (as measured on 2026-03 SITL).
+    px4_set_mode_double_ack: bool = False
 
 
 @dataclass(slots=True)
@@ -162,7 +171,7 @@ class VehicleCore:
         self.hold_target: Vec3 = (0.0, 0.0, 0.0)
         self.hold_yaw_rad = 0.0
         self.setpoint: _Setpoint | None = None
-        self.setpoint_times: deque[float] = deque(maxlen=64)
+        self.last_setpoint_s: float | None = None  # the newest valid setpoint, in any mode
         self.guided_stopped = False
         self.guided_takeoff_down_m: float | None = None
         self.takeoff_down_m: float | None = None
@@ -326,7 +335,11 @@ class VehicleCore:
         self.counters.commands_executed += 1
         extra: list[MAVLinkMessage] = []
         result = self._execute(command, params, now_s, is_int, extra)
-        return [self._ack(command, int(result), src_sys, src_comp), *extra]
+        ack = self._ack(command, int(result), src_sys, src_comp)
+        if (command == _M.MAV_CMD_DO_SET_MODE and self.personality.name == "px4"
+                and self.config.px4_set_mode_double_ack):
+            return [self._ack(command, Refusal.ACCEPTED, src_sys, src_comp), ack, *extra]
+        return [ack, *extra]
 
     def _ack(self, command: int, result: int, sysid: int, compid: int) -> MAVLinkMessage:
         return _M.MAVLink_command_ack_message(command, result, 0, 0, sysid, compid)
@@ -376,6 +389,12 @@ class VehicleCore:
                     extra.append(self._statustext(f"Arming denied in {self.mode.name}",
                                                   _M.MAV_SEVERITY_CRITICAL))
                     return self.personality.arm_refused_result
+                if (self.personality.name == "px4" and self.mode.name == "OFFBOARD"
+                        and not self.offboard_available(now_s)):
+                    # modeCheck.cpp: mode_req_offboard_signal fails the arming check
+                    extra.append(self._statustext("Arming denied: No offboard signal",
+                                                  _M.MAV_SEVERITY_CRITICAL))
+                    return self.personality.arm_refused_result
                 if self.battery_remaining() <= 0.0:
                     extra.append(self._statustext("Arming denied: battery empty",
                                                   _M.MAV_SEVERITY_CRITICAL))
@@ -414,60 +433,83 @@ class VehicleCore:
                       extra: list[MAVLinkMessage]) -> Refusal:
         if not _finite(base, custom_main, custom_sub):
             return Refusal.DENIED
-        if not int(base) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return Refusal.DENIED
         if self.personality.name == "px4":
-            custom = (int(custom_main) << 16) | (int(custom_sub) << 24)
-            if int(custom_main) == 4 and int(custom_sub) == 0:
-                custom = (4 << 16) | (3 << 24)  # AUTO alone means AUTO.LOITER
-        else:
-            custom = int(custom_main)
-        mode = self.personality.mode_by_custom(custom)
+            return self._px4_set_mode(int(base), int(custom_main), int(custom_sub), now_s, extra)
+        if not int(base) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return Refusal.FAILED
+        mode = self.personality.mode_by_custom(int(custom_main))
         if mode is None:
-            return Refusal.DENIED if self.personality.name == "px4" else Refusal.FAILED
+            return Refusal.FAILED
+        return self._switch_mode(mode, now_s, extra)
+
+    def _px4_set_mode(self, base: int, main: int, sub: int, now_s: float,
+                      extra: list[MAVLinkMessage]) -> Refusal:
+        """PX4's DO_SET_MODE decoding (Commander::handle_command): an unknown main mode changes
+        nothing and is ACCEPTED, an unknown AUTO sub-mode is TEMPORARILY_REJECTED, AUTO alone is
+        AUTO.MISSION, and without CUSTOM_MODE_ENABLED the base-mode flags choose."""
+        if base & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            if main == 4 and sub == 0:
+                sub = 4  # AUTO without a sub-mode: AUTO.MISSION
+            custom = (main << 16) | (sub << 24) if main == 4 else main << 16
+            found = self.personality.mode_by_custom(custom)
+            if found is None:
+                return Refusal.TEMPORARILY_REJECTED if main == 4 else Refusal.ACCEPTED
+            mode = found
+        elif base & _M.MAV_MODE_FLAG_AUTO_ENABLED:
+            mode = self.personality.mode_by_name("AUTO.MISSION")
+        elif base & _M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED:
+            name = ("POSCTL" if base & _M.MAV_MODE_FLAG_GUIDED_ENABLED else
+                    "STABILIZED" if base & _M.MAV_MODE_FLAG_STABILIZE_ENABLED else "MANUAL")
+            mode = self.personality.mode_by_name(name)
+        else:
+            return Refusal.ACCEPTED
         return self._switch_mode(mode, now_s, extra)
 
     def _on_set_mode(self, msg: MAVLinkMessage, now_s: float) -> list[MAVLinkMessage]:
+        """SET_MODE (message 11). PX4 turns it into a DO_SET_MODE command, so its answer is a
+        COMMAND_ACK for command 176 (mavlink_receiver.cpp handle_message_set_mode); ArduPilot
+        answers with COMMAND_ACK(command = 11) (GCS_Common.cpp handle_set_mode)."""
         extra: list[MAVLinkMessage] = []
-        mode = self.personality.mode_by_custom(int(msg.custom_mode))
-        if not int(msg.base_mode) & _M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or mode is None:
-            result = Refusal.DENIED
+        base, custom = int(msg.base_mode), int(msg.custom_mode)
+        if self.personality.name == "px4":
+            command = _M.MAV_CMD_DO_SET_MODE
+            result = self._px4_set_mode(base, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF,
+                                        now_s, extra)
         else:
-            result = self._switch_mode(mode, now_s, extra)
+            command = _M.MAVLINK_MSG_ID_SET_MODE
+            result = self._cmd_set_mode(float(base), float(custom), 0.0, now_s, extra)
         self.counters.commands_executed += 1
-        ack = self._ack(_M.MAVLINK_MSG_ID_SET_MODE, int(result), msg.get_srcSystem(),
-                        msg.get_srcComponent())
+        ack = self._ack(command, int(result), msg.get_srcSystem(), msg.get_srcComponent())
         return [ack, *extra]
 
-    def offboard_stream_ok(self, now_s: float) -> bool:
-        """PX4: setpoints have been streaming above 2 Hz for about a second, the latest recent.
-
-        Over the last second: more than 2 setpoints, spanning at least half of it, the newest
-        at most 0.5 s old.
-        """
-        recent = [t for t in self.setpoint_times if now_s - t < OFFBOARD_STREAM_WINDOW_S]
-        if len(recent) <= OFFBOARD_MIN_RATE_HZ * OFFBOARD_STREAM_WINDOW_S:
-            return False
-        span_ok = recent[-1] - recent[0] >= 0.5 * OFFBOARD_STREAM_WINDOW_S
-        fresh = now_s - recent[-1] <= 1.0 / OFFBOARD_MIN_RATE_HZ
-        return span_ok and fresh
+    def offboard_available(self, now_s: float) -> bool:
+        """PX4's offboard signal (OffboardChecks, offboardCheck.cpp): one valid setpoint newer
+        than COM_OF_LOSS_T, and the local position/velocity it needs is valid."""
+        last = self.last_setpoint_s
+        return (last is not None and now_s < last + self.params["COM_OF_LOSS_T"]
+                and self.ready(now_s))
 
     def _switch_mode(self, mode: FlightMode, now_s: float,
                      extra: list[MAVLinkMessage]) -> Refusal:
+        """A commanded mode change. Both autopilots accept any mode while disarmed and check it
+        at arming (PX4 UserModeIntention::change "Always allow mode change while disarmed";
+        ArduCopter Copter::set_mode ignore_checks = !motors->armed()); armed, the mode must
+        be able to run (PX4 TEMPORARILY_REJECTED, ArduPilot FAILED)."""
         pers = self.personality
+        refused = Refusal.TEMPORARILY_REJECTED if pers.name == "px4" else Refusal.FAILED
         if mode.behaviour is Behaviour.UNMODELLED:
             extra.append(self._statustext(f"{mode.name} is not modelled by the stub"))
-            return Refusal.DENIED if pers.name == "px4" else Refusal.FAILED
-        if mode.needs_position and not self.ready(now_s):
-            extra.append(self._statustext(f"{mode.name} refused: no position estimate",
-                                          _M.MAV_SEVERITY_CRITICAL))
-            return pers.not_ready_result
-        if pers.name == "px4" and mode.name == "OFFBOARD" and not self.offboard_stream_ok(now_s):
-            extra.append(self._statustext("OFFBOARD refused: no setpoint stream",
-                                          _M.MAV_SEVERITY_CRITICAL))
-            return Refusal.TEMPORARILY_REJECTED
-        if pers.name == "px4" and mode.name == "AUTO.TAKEOFF" and not self.armed:
-            return Refusal.TEMPORARILY_REJECTED
+            return refused
+        if self.armed:
+            if mode.needs_position and not self.ready(now_s):
+                extra.append(self._statustext(f"{mode.name} refused: no position estimate",
+                                              _M.MAV_SEVERITY_CRITICAL))
+                return pers.not_ready_result
+            if (pers.name == "px4" and mode.name == "OFFBOARD"
+                    and not self.offboard_available(now_s)):
+                extra.append(self._statustext("Switching to Offboard is currently not available",
+                                              _M.MAV_SEVERITY_CRITICAL))
+                return Refusal.TEMPORARILY_REJECTED
         if mode is self.mode:
             return Refusal.ACCEPTED
         self._enter_mode(mode, now_s, "command")
@@ -492,6 +534,8 @@ class VehicleCore:
             self.land_point = (0.0, 0.0) if self.rtl_phase == "climb" else (s.north_m, s.east_m)
         if mode.behaviour is Behaviour.LAND:
             self.land_point = (s.north_m, s.east_m)
+        if mode.behaviour is Behaviour.TAKEOFF:
+            self.takeoff_down_m = s.down_m - self.params["MIS_TAKEOFF_ALT"]
         _log.info("mode %s -> %s (%s)", previous.name, mode.name, reason)
 
     def _stopping_point(self) -> Vec3:
@@ -508,22 +552,25 @@ class VehicleCore:
     def _cmd_takeoff(self, alt_param: float, now_s: float,
                      extra: list[MAVLinkMessage]) -> Refusal:
         pers = self.personality
-        if not self.ready(now_s):
-            return pers.not_ready_result
-        if not self.armed:
-            extra.append(self._statustext("Takeoff refused: disarmed", _M.MAV_SEVERITY_CRITICAL))
-            return Refusal.TEMPORARILY_REJECTED if pers.name == "px4" else Refusal.FAILED
         if pers.name == "px4":
+            # Commander: NAV_TAKEOFF is a switch to AUTO.TAKEOFF, so it follows the mode rules
+            # (accepted while disarmed; the climb starts once armed).
             if math.isfinite(alt_param):
                 height_m = alt_param - self.config.home.alt_m  # PX4: param7 is AMSL
             else:
                 height_m = self.params["MIS_TAKEOFF_ALT"]
             if not 0.5 <= height_m <= 500.0:
                 return Refusal.DENIED
-            self.takeoff_down_m = -height_m
             assert pers.takeoff_mode is not None
-            self._enter_mode(pers.mode_by_name(pers.takeoff_mode), now_s, "takeoff")
-            return Refusal.ACCEPTED
+            result = self._switch_mode(pers.mode_by_name(pers.takeoff_mode), now_s, extra)
+            if result is Refusal.ACCEPTED:
+                self.takeoff_down_m = -height_m
+            return result
+        if not self.ready(now_s):
+            return pers.not_ready_result
+        if not self.armed:
+            extra.append(self._statustext("Takeoff refused: disarmed", _M.MAV_SEVERITY_CRITICAL))
+            return Refusal.FAILED
         # ArduPilot: GUIDED only, from the ground, param7 is the height above home
         if self.mode.name != "GUIDED":
             extra.append(self._statustext("Takeoff refused: mode not GUIDED",
@@ -598,7 +645,7 @@ class VehicleCore:
             self.counters.setpoints_refused += 1
             self._badlog.warning("setpoint", time.monotonic(), "refused setpoint: %s", parsed)
             return []
-        self.setpoint_times.append(now_s)
+        self.last_setpoint_s = now_s  # PX4: offboard_control_mode is published in any mode
         if self.mode.behaviour is not Behaviour.EXTERNAL or not self.armed:
             self.counters.setpoints_ignored += 1
             return []
@@ -739,14 +786,7 @@ class VehicleCore:
             return []
         sp = self.setpoint
         if self.personality.name == "px4":
-            last = self.setpoint_times[-1] if self.setpoint_times else -math.inf
-            if now_s - last > self.params["COM_OF_LOSS_T"]:
-                self._enter_mode(self.personality.mode_by_name(self.personality.hold_mode),
-                                 now_s, "offboard setpoints lost")
-                self.setpoint = None
-                return [self._statustext("Failsafe: offboard lost, holding",
-                                         _M.MAV_SEVERITY_WARNING)]
-            return []
+            return self._px4_offboard_loss(now_s)
         if (sp is not None and sp.is_velocity and not self.guided_stopped
                 and now_s - sp.time_s > self.params["GUID_TIMEOUT"]):
             self.guided_stopped = True
@@ -755,6 +795,24 @@ class VehicleCore:
             self.setpoint = None
             _log.info("GUIDED velocity target timed out: stopping")
         return []
+
+    def _px4_offboard_loss(self, now_s: float) -> list[MAVLinkMessage]:
+        """PX4's offboard-loss failsafe (failsafe.cpp fromOffboardLossActParam): once the signal
+        is older than COM_OF_LOSS_T, the COM_OBL_RC_ACT action, PX4_FAILSAFE_REACTION_S later."""
+        last = self.last_setpoint_s if self.last_setpoint_s is not None else self.armed_s
+        if now_s < last + self.params["COM_OF_LOSS_T"] + PX4_FAILSAFE_REACTION_S:
+            return []
+        self.setpoint = None
+        action = int(self.params["COM_OBL_RC_ACT"])
+        target = PX4_OFFBOARD_LOSS_MODES.get(action, "AUTO.RTL")
+        if target is None:
+            self._set_armed(False, now_s)
+            text = "Failsafe activated: no offboard signal, motors off"
+        else:
+            self._enter_mode(self.personality.mode_by_name(target), now_s,
+                             "offboard signal lost")
+            text = f"Failsafe activated: no offboard signal, {target}"
+        return [self._statustext(text, _M.MAV_SEVERITY_CRITICAL)]
 
     def _land_command(self, north_m: float, east_m: float) -> MotionCommand:
         s = self.state
@@ -787,7 +845,8 @@ class VehicleCore:
             return HOVER if s.on_ground else self._hold_command()
         if behaviour is Behaviour.TAKEOFF:
             n, e, _ = self.hold_target
-            down = self.takeoff_down_m if self.takeoff_down_m is not None else -2.5
+            down = (self.takeoff_down_m if self.takeoff_down_m is not None
+                    else -self.params["MIS_TAKEOFF_ALT"])
             return MotionCommand(position_ned_m=(n, e, down), yaw_rad=self.hold_yaw_rad)
         if behaviour is Behaviour.LAND:
             return self._land_command(*self.land_point)

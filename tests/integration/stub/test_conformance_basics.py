@@ -131,10 +131,13 @@ def test_arming_refused_until_the_estimate_is_ready(stubs, clients, unused_udp_p
     assert not status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
     assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == refused
     client.wait("STATUSTEXT", predicate=lambda m: "Pre" in m.text)
+    # disarmed, any mode is accepted, position or not (PX4 UserModeIntention, ArduCopter
+    # Copter::set_mode); the arming check decides
     if autopilot == "ardupilot":
-        assert client.set_mode_ap(AP_GUIDED) == M.MAV_RESULT_FAILED
+        assert client.set_mode_ap(AP_GUIDED) == M.MAV_RESULT_ACCEPTED
     else:
-        assert client.set_mode_px4(6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+        assert client.set_mode_px4(6) == M.MAV_RESULT_ACCEPTED
+        assert client.set_mode_px4(4, 3) == M.MAV_RESULT_ACCEPTED
     client.wait_ready(timeout_s=5.0)
     assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     client.wait_armed(True)
@@ -156,11 +159,11 @@ def test_px4_takeoff_land_rtl_and_command_int(stubs, clients, unused_udp_port):
     stub = stubs([*stub_args(unused_udp_port, speedup=10.0, home="42.0,12.0,100"),
                   "--param", "RTL_RETURN_ALT=8", "--param", "MPC_LAND_SPEED=2"])
     client.wait_ready()
-    assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 105.0) == (
-        M.MAV_RESULT_TEMPORARILY_REJECTED)  # disarmed
-    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    # disarmed, NAV_TAKEOFF is a mode switch like any other: accepted, the climb waits for arming
     assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 105.0) == 0
     client.wait_mode(PX4_TAKEOFF)
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 105.0) == 0
     client.wait_mode(PX4_LOITER, timeout_s=5.0)  # takeoff complete -> hold
     lpn = client.local_position()
     assert lpn.z == pytest.approx(-5.0, abs=0.35)
@@ -178,14 +181,17 @@ def test_px4_takeoff_land_rtl_and_command_int(stubs, clients, unused_udp_port):
     client.wait_armed(False, timeout_s=5.0)  # PX4 disarms itself after landing
     assert client.command_int(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
     client.wait_mode(PX4_RTL)
-    assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 42) == M.MAV_RESULT_DENIED
-    assert client.command(M.MAV_CMD_DO_SET_MODE, 0, 4, 3) == M.MAV_RESULT_DENIED  # no custom
-    assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == M.MAV_RESULT_DENIED  # MISSION
+    # Commander's decoding: an unknown main mode, or no flag at all, changes nothing (ACCEPTED)
+    assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 42) == M.MAV_RESULT_ACCEPTED
+    assert client.command(M.MAV_CMD_DO_SET_MODE, 0, 4, 3) == M.MAV_RESULT_ACCEPTED
+    client.wait_mode(PX4_RTL)
+    assert client.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == (  # AUTO.MISSION: not modelled
+        M.MAV_RESULT_TEMPORARILY_REJECTED)
     assert client.command(M.MAV_CMD_DO_FENCE_ENABLE, 1) == M.MAV_RESULT_UNSUPPORTED
     assert client.command_int(M.MAV_CMD_DO_SET_MODE, 1, 4, 3) == 0
-    # SET_MODE (the message) is answered with a COMMAND_ACK for message id 11
+    # SET_MODE (the message) becomes a DO_SET_MODE in PX4, answered as command 176
     client.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3 << 16)
-    ack = client.wait("COMMAND_ACK", predicate=lambda m: m.command == M.MAVLINK_MSG_ID_SET_MODE)
+    ack = client.wait("COMMAND_ACK", predicate=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
     assert ack.result == 0
     client.wait_mode(3 << 16)
     assert stub.alive()

@@ -1,6 +1,7 @@
 """Stub conformance with MAVSDK-Python 4.x (a direct binding of the C++ library, an
 independent MAVLink client): connect, position and health, arm, offboard with a velocity
-setpoint, see it move, stop offboard, land, disarm (PX4); the GUIDED path (ArduPilot)."""
+setpoint sent once and offboard started at once (no retry), see it move, stop offboard, land,
+disarm (PX4); the GUIDED path (ArduPilot)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from typing import TypeVar
 import pytest
 from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityNedYaw
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from tests.integration.stub.stubproc import stub_args
@@ -28,17 +29,6 @@ async def _first(agen: AsyncIterator[T], predicate: Callable[[T], bool], timeout
             if predicate(value):
                 return value
     raise AssertionError("subscription ended")
-
-
-async def _start_offboard(offboard: OffboardAsync) -> int:
-    """offboard.start(), retried while the stub still wants more of the setpoint stream."""
-    for attempt in range(20):
-        try:
-            await offboard.start()
-            return attempt
-        except OffboardError:
-            await asyncio.sleep(0.2)
-    raise AssertionError("offboard never started")
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
@@ -73,8 +63,10 @@ async def test_mavsdk_flight(stubs, unused_udp_port, autopilot):
             await action.takeoff()
             await _first(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 2.8,
                          10.0)
+        # MAVSDK's canonical sequence: one setpoint, then start at once, no retry (PX4 accepts
+        # OFFBOARD once one setpoint arrived within COM_OF_LOSS_T, measured on SITL)
         await offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, -1.0, 0.0))
-        await _start_offboard(offboard)
+        await offboard.start()
         assert await offboard.is_active()
         start = await _first(telemetry.subscribe_position_velocity_ned(), lambda pv: True, 5.0)
         await offboard.set_velocity_ned(VelocityNedYaw(1.5, -1.0, -0.5, 0.0))

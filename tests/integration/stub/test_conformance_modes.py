@@ -30,48 +30,53 @@ def _px4_offboard_airborne(client: RawClient, climb_wall_s: float = 0.4) -> None
     client.stream_velocity(0, 0, -2.0, wall_s=climb_wall_s)
 
 
-def test_px4_offboard_needs_a_prior_stream_then_fails_over_to_hold(stubs, clients,
-                                                                   unused_udp_port):
+def test_px4_offboard_after_one_setpoint_then_rtl_when_the_setpoints_stop(stubs, clients,
+                                                                          unused_udp_port):
+    """PX4 (measured on SITL; offboardCheck.cpp): one setpoint within COM_OF_LOSS_T, even sent
+    just before the command, makes OFFBOARD available; none gives TEMPORARILY_REJECTED. With the
+    default COM_OBL_RC_ACT and no RC the vehicle returns (AUTO.RTL) once the setpoints stop."""
     client = clients(unused_udp_port)
     stub = stubs(stub_args(unused_udp_port, speedup=5.0))
     client.wait_ready()
     assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
-    # no setpoints yet: refused
-    assert client.set_mode_px4(6) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # a single setpoint is not a stream
-    client.velocity(0, 0, 0)
-    assert client.set_mode_px4(6) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # setpoints outside OFFBOARD are ignored: the vehicle stays on the ground
-    client.stream_velocity(0, 0, -2.0, wall_s=0.4)
-    assert client.local_position().z == 0.0
-    assert client.set_mode_px4(6) == M.MAV_RESULT_ACCEPTED
+    assert client.set_mode_px4(6) == M.MAV_RESULT_TEMPORARILY_REJECTED  # no setpoint yet
+    client.velocity(0, 0, -2.0)
+    assert client.set_mode_px4(6) == M.MAV_RESULT_ACCEPTED  # one, sent just before
     received = client.stream_velocity(1.0, 0.0, -2.0, wall_s=0.8)  # 4 s simulated
     modes = {m.custom_mode for m in received if m.get_type() == "HEARTBEAT"}
     assert modes == {PX4_OFFBOARD}
     lpn = [m for m in received if m.get_type() == "LOCAL_POSITION_NED"][-1]
     assert lpn.z < -4.0 and lpn.x > 2.0
     assert lpn.vx == pytest.approx(1.0, abs=0.1)
-    # stop streaming: after COM_OF_LOSS_T (1 s) the vehicle holds
-    client.wait("STATUSTEXT", 1.0, lambda m: "offboard lost" in m.text)
+    client.wait("STATUSTEXT", 1.0, lambda m: "no offboard signal" in m.text)
+    client.wait_mode(PX4_RTL, timeout_s=1.0)
+    records = stub.truth()
+    assert "OFFBOARD" in {r["mode"] for r in records}
+
+
+def test_px4_offboard_loss_with_com_obl_rc_act_5_holds(stubs, clients, unused_udp_port):
+    client = clients(unused_udp_port)
+    stubs([*stub_args(unused_udp_port, speedup=5.0), "--param", "COM_OBL_RC_ACT=5"])
+    _px4_offboard_airborne(client)
+    client.stream_velocity(1.0, 0.0, 0.0, wall_s=0.6)
     client.wait_mode(PX4_LOITER, timeout_s=1.0)
     client.collect(0.3)
     held = client.local_position()
-    assert held.x > 4.0  # it stopped where it was, it did not go back
+    assert held.x > 1.5  # it stopped where it was, it did not go back
     client.collect(0.3)
     later = client.local_position()
     assert math.dist((held.x, held.y, held.z), (later.x, later.y, later.z)) < 0.1
-    records = stub.truth()
-    assert "OFFBOARD" in {r["mode"] for r in records}
 
 
 def test_px4_offboard_body_frame_and_refused_setpoints(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     # a 3 s loss timeout (0.3 s of wall time): a busy test machine does not trip it by accident
-    stubs([*stub_args(unused_udp_port, speedup=10.0), "--offboard-loss-s", "3"])
+    stubs([*stub_args(unused_udp_port, speedup=10.0), "--offboard-loss-s", "3",
+           "--param", "COM_OBL_RC_ACT=5"])
     _px4_offboard_airborne(client)
     start = client.local_position()
     # refused: NaN, infinite, too fast, unknown frame, partial mask; none moves the vehicle,
-    # and since none counts as a setpoint, the stream is lost and PX4 holds.
+    # and since none counts as a setpoint, the stream is lost and PX4 holds (COM_OBL_RC_ACT 5).
     for _ in range(30):
         client.velocity(math.nan, 0, 0)
         client.velocity(math.inf, 0, 0)

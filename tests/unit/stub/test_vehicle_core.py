@@ -62,26 +62,87 @@ def test_heartbeat_custom_modes():
     assert ap.heartbeat(0.1).custom_mode == 4  # GUIDED
 
 
-def test_px4_offboard_stream_rule_and_loss_timeout():
-    c = core("px4", COM_OF_LOSS_T=0.5)
+def test_px4_offboard_needs_one_setpoint_within_com_of_loss_t():
+    """PX4 (offboardCheck.cpp): one setpoint newer than COM_OF_LOSS_T makes OFFBOARD available,
+    even one sent just before the command; an older one (or none) is TEMPORARILY_REJECTED."""
+    c = core("px4")
     assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
-    # 2 Hz is not "above 2 Hz"
-    t = run(c, 0.0, 2.0, dt_s=0.5, each=lambda t: velocity(c, t, 0, 0, 0))
-    assert command(c, t, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # after a pause, 10 Hz for only 0.3 s: enough setpoints, but not for long enough
-    t = run(c, t, t + 1.5)
-    t = run(c, t, t + 0.3, dt_s=0.1, each=lambda t: velocity(c, t, 0, 0, 0))
-    assert command(c, t, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    t = run(c, t, t + 0.8, dt_s=0.1, each=lambda t: velocity(c, t, 0, 0, -1.0))
-    assert command(c, t, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0
+    assert command(c, 0.1, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    velocity(c, 0.2, 0, 0, 0)
+    assert command(c, 1.2, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    velocity(c, 2.0, 0, 0, -1.0)
+    assert command(c, 2.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_ACCEPTED
     assert c.mode.name == "OFFBOARD"
-    t = run(c, t, t + 2.0, dt_s=0.1, each=lambda t: velocity(c, t, 0, 0, -1.0))
-    assert c.state.down_m < -1.0
+    velocity(c, 2.0, 0, 0, -1.0)
+    run(c, 2.0, 2.9)
+    assert c.state.down_m < -0.2  # it follows the setpoint
+
+
+def test_px4_offboard_loss_goes_to_rtl_after_about_1_3_s():
+    """Measured on PX4 SITL, default parameters, no RC: AUTO.RTL 1.1-1.5 s after the last
+    setpoint (COM_OF_LOSS_T 1 s, COM_OBL_RC_ACT 0 -> Position, impossible without RC)."""
+    c = core("px4")
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    velocity(c, 0.0, 0, 0, -2.0)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0
+    t = run(c, 0.0, 3.0, dt_s=0.05, each=lambda t: velocity(c, t, 0, 0, -2.0))
     last_setpoint_s = t
-    t = run(c, t, t + 0.45, dt_s=0.05)
+    t = run(c, t, last_setpoint_s + 1.2)
     assert c.mode.name == "OFFBOARD"
-    run(c, t, last_setpoint_s + 0.6, dt_s=0.05)
+    run(c, t, last_setpoint_s + 1.4)
+    assert c.mode.name == "AUTO.RTL"
+
+
+@pytest.mark.parametrize(("action", "mode", "armed"), [
+    (5, "AUTO.LOITER", True), (4, "AUTO.LAND", True), (3, "AUTO.RTL", True),
+    (7, "OFFBOARD", False),
+])
+def test_px4_offboard_loss_action_is_com_obl_rc_act(action, mode, armed):
+    c = core("px4", COM_OBL_RC_ACT=action, COM_OF_LOSS_T=0.5)
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    velocity(c, 0.0, 0, 0, -2.0)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0
+    t = run(c, 0.0, 3.0, dt_s=0.05, each=lambda t: velocity(c, t, 0, 0, -2.0))
+    run(c, t, t + 0.5 + 0.3 + 0.1)
+    assert (c.mode.name, c.armed) == (mode, armed)
+
+
+def test_px4_accepts_any_mode_while_disarmed_and_checks_at_arming():
+    """UserModeIntention::change: always allowed while disarmed; arming in OFFBOARD then needs
+    the offboard signal (modeCheck.cpp "No offboard signal")."""
+    c = VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), ready_after_s=5.0), now_s=0.0)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0  # no estimate, no setpoint
+    assert c.mode.name == "OFFBOARD"
+    assert command(c, 6.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == (
+        M.MAV_RESULT_TEMPORARILY_REJECTED)
+    velocity(c, 6.0, 0, 0, 0)
+    assert command(c, 6.1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+
+
+def test_px4_set_mode_decoding_follows_commander():
+    c = core("px4")
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 42) == 0  # unknown main mode: no change
     assert c.mode.name == "AUTO.LOITER"
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4, 9) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4, 0) == (
+        M.MAV_RESULT_TEMPORARILY_REJECTED)  # AUTO alone is AUTO.MISSION: not modelled
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+                   | M.MAV_MODE_FLAG_GUIDED_ENABLED) == 0
+    assert c.mode.name == "POSCTL"
+    replies = c.handle(wire(M.MAVLink_set_mode_message(1, 1, 6 << 16)), 0.1)
+    (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
+    assert (ack.command, ack.result) == (M.MAV_CMD_DO_SET_MODE, 0)  # PX4 acks SET_MODE as 176
+    assert c.mode.name == "OFFBOARD"
+
+
+def test_px4_double_set_mode_ack_of_the_measured_build():
+    c = VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), ready_after_s=0.0,
+                               px4_set_mode_double_ack=True), now_s=0.0)
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    replies = c.handle(wire(M.MAVLink_command_long_message(
+        1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)), 0.1)
+    acks = [int(r.result) for r in replies if r.get_type() == "COMMAND_ACK"]
+    assert acks == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED]
 
 
 def test_ardupilot_guided_timeout_is_a_parameter():
