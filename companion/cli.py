@@ -26,7 +26,7 @@ import signal
 import sys
 from pathlib import Path
 
-from companion.agent import Agent
+from companion.agent import Agent, HomeNotFlyable
 from companion.comms.plan_intake import (
     PlanCache,
     PlanWaitTimeout,
@@ -177,11 +177,15 @@ def main(argv: list[str] | None = None) -> int:
     except PlanWaitTimeout as exc:
         print(f"companion: {exc}", file=sys.stderr)
         return 1
+    except HomeNotFlyable as exc:
+        print(f"companion: refusing to fly: {exc}", file=sys.stderr)
+        return 2
     except SwarmError as exc:
         logger.error("mission failed: %s", exc)
         return 1
     logger.info("mission ended: %s", reason)
-    return 0 if reason == "landed" else 1
+    # Landed is landed, whoever landed it: a restart must never take off again by itself.
+    return 0 if reason.startswith("landed") else 1
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ mission ENU frame (metres, origin = the plan's geodetic origin), yaw in radians 
 
 Key expressions (`<m>` is the mission id, `<id>` a drone's system id):
 
-    sar/<m>/drone/<id>/state      DroneState       from drone <id>, at a rate
+    sar/<m>/drone/<id>/state      DroneState | DroneStatus (no fresh pose), from drone <id>, at a rate
     sar/<m>/drone/<id>/alert      TargetAlert      from drone <id>
     sar/<m>/drone/<id>/plan       PlanOffer        from the ground station, for drone <id>
     sar/<m>/drone/<id>/plan_ack   PlanAck          from drone <id>
@@ -68,6 +68,21 @@ class AlertKind(StrEnum):
 class CommandKind(StrEnum):
     ABORT = "abort"  # stop the mission, land where you are
     RETURN = "return"  # stop the mission, fly home and land
+    RESUME = "resume"  # take the vehicle back from a pilot (or a spent failsafe) and go on
+
+
+class ControlHolder(StrEnum):
+    """Who flies a drone's vehicle, as its companion sees it."""
+
+    NONE = "none"  # nobody has asked yet (on the ground), or the companion let go (landing)
+    COMPANION = "companion"  # the vehicle follows the companion's setpoints
+    PILOT = "pilot"  # a mode change the companion did not ask for: a pilot, a GCS, the
+    # autopilot's own RTL / LAND; the companion keeps off until the operator resumes
+    FAILSAFE = "failsafe"  # the autopilot's hold after the companion's own setpoint stall
+
+
+MAX_POSE_AGE_S = 1.0
+"""A pose older than this is not published, and a received one is not used."""
 
 
 class WireModel(BaseModel):
@@ -98,6 +113,23 @@ class DroneState(WireModel):
     target_id: TargetId | None = Field(
         default=None, description="target it inspects or rings, if any"
     )
+    pose_age_s: float = Field(
+        default=0.0, ge=0.0, le=MAX_POSE_AGE_S, description="age of the pose when published"
+    )
+    control: ControlHolder = ControlHolder.NONE
+
+
+class DroneStatus(WireModel):
+    """A drone's state without a pose, on the state key: its companion has no fresh position
+    (vehicle link lost, telemetry stale). Teammates forget its last pose at once."""
+
+    type: Literal["status"] = "status"
+    sender: DroneId
+    phase: Phase
+    battery_frac: Fraction | None = None
+    target_id: TargetId | None = None
+    control: ControlHolder = ControlHolder.NONE
+    reason: str = Field(default="", max_length=200)
 
 
 class TargetAlert(WireModel):
@@ -149,7 +181,13 @@ class MissionCommand(WireModel):
 
 
 WireMessage = Annotated[
-    DroneState | TargetAlert | PlanOffer | PlanAck | MissionStart | MissionCommand,
+    DroneState
+    | DroneStatus
+    | TargetAlert
+    | PlanOffer
+    | PlanAck
+    | MissionStart
+    | MissionCommand,
     Field(discriminator="type"),
 ]
 _ADAPTER: TypeAdapter[WireMessage] = TypeAdapter(WireMessage)
@@ -175,7 +213,7 @@ class Channel(StrEnum):
 
 # Which message types each channel carries and who may send them there.
 _CHANNEL_TYPES: dict[Channel, tuple[type[WireModel], ...]] = {
-    Channel.STATE: (DroneState,),
+    Channel.STATE: (DroneState, DroneStatus),
     Channel.ALERT: (TargetAlert,),
     Channel.PLAN: (PlanOffer,),
     Channel.PLAN_ACK: (PlanAck,),

@@ -33,6 +33,7 @@ from swarmcore.logsetup import RateLimitedLog
 from swarmcore.wire import (
     Channel,
     DroneState,
+    DroneStatus,
     DropReason,
     Keys,
     MissionCommand,
@@ -52,6 +53,7 @@ class PeerEventKind(StrEnum):
     JOINED = "joined"  # its liveliness token appeared
     VANISHED = "vanished"  # its liveliness token went away (closed, killed, lease expired)
     STALE = "stale"  # no fresh state for `stale_after_s`
+    NO_POSE = "no_pose"  # it says it has no fresh position (DroneStatus): its last pose is dropped
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,8 +120,9 @@ class DroneComms:
             update={"sender": self.drone_id, "seq": self._next_seq(), "t_s": self.clock.now_s()}
         )
 
-    def publish_state(self, state: DroneState) -> None:
-        """Publish this drone's state; sender, seq and time are filled in here."""
+    def publish_state(self, state: DroneState | DroneStatus) -> None:
+        """Publish this drone's state (or its pose-less status); sender, seq and time are filled
+        in here."""
         self.bus.put(self.keys.drone(self.drone_id, Channel.STATE), encode(self._stamp(state)))
 
     def publish_alert(self, alert: TargetAlert) -> None:
@@ -132,7 +135,9 @@ class DroneComms:
         )
         self.bus.put(self.keys.drone(self.drone_id, Channel.PLAN_ACK), encode(self._stamp(ack)))
 
-    async def run_state_publisher(self, source: Callable[[], DroneState | None]) -> None:
+    async def run_state_publisher(
+        self, source: Callable[[], DroneState | DroneStatus | None]
+    ) -> None:
         """Publish `source()` every 1 / state_rate_hz of clock time (skipped while it is None)."""
         period_s = 1.0 / self.state_rate_hz
         next_s = self.clock.now_s()
@@ -212,6 +217,8 @@ class DroneComms:
             return  # our own publication, delivered back by zenoh
         if isinstance(message, DroneState):
             self._on_state(message)
+        elif isinstance(message, DroneStatus):
+            self._on_status(message)
         elif isinstance(message, TargetAlert):
             self._alerts.append(message)
         elif isinstance(message, MissionStart | MissionCommand):
@@ -227,6 +234,24 @@ class DroneComms:
         self._last_seq[state.sender] = state.seq
         self._peers[state.sender] = _PeerRecord(state, self.clock.now_s())
         self.received_states += 1
+
+    def _on_status(self, status: DroneStatus) -> None:
+        """A teammate without a fresh pose: forget its last one now (no ghost)."""
+        last = self._last_seq.get(status.sender)
+        if last is not None and status.seq <= last:
+            self._extra_drops[DropReason.STALE_SEQ.value] += 1
+            return
+        self._last_seq[status.sender] = status.seq
+        record = self._peers.pop(status.sender, None)
+        if record is not None:
+            now_s = self.clock.now_s()
+            self._events.append(
+                PeerEvent(status.sender, PeerEventKind.NO_POSE, now_s, record.state)
+            )
+            logger.warning(
+                "drone %d: teammate %d has no pose (%s)", self.drone_id, status.sender,
+                status.reason or status.phase.value,
+            )
 
     def handle_liveliness(self, key: str, alive: bool) -> None:
         drone_id = self.keys.parse_alive(key)

@@ -11,6 +11,9 @@ diagram and the definitions; in short:
     any airborne phase: link lost -> LINK_LOST; abort -> LAND; return / low battery /
     keep-in breach -> RETURN; critical battery -> LAND; teammate lost -> ring re-formed
     (or RETURN with TeammateLostPolicy.RETURN).
+
+Whether the vehicle is the companion's to fly is not decided here but by `companion.ownership`
+(fed with the mission's objective): the machine only learns it (`VehicleStatus.in_control`).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from companion.mission.types import (
     MissionState,
     PatrolClock,
     PatrolTrajectory,
+    PhaseChange,
     PublishAlert,
     RequestVehicle,
     TargetRecord,
@@ -111,6 +115,7 @@ class _Tick:
 def _enter(state: MissionState, phase: Phase, tick: _Tick, reason: str) -> MissionState:
     if phase is not state.phase:
         tick.log("phase", f"{state.phase.value} -> {phase.value}: {reason}")
+        tick.actions.append(PhaseChange(state.phase, phase, reason))
     return replace(state, phase=phase, since_s=tick.t_s, reason=reason)
 
 
@@ -281,7 +286,6 @@ def _wait(state: MissionState, tick: _Tick) -> _Result:
         home=_own_xyz(own),
         patrol_clock=PatrolClock(inputs.patrol.start_time_s),
     )
-    tick.request(VehicleRequest.TAKE_CONTROL)
     state = _enter(state, Phase.TAKEOFF, tick, "plan and vehicle ready")
     return _takeoff(state, tick)
 
@@ -772,7 +776,6 @@ def _link_lost(state: MissionState, tick: _Tick) -> _Result:
     if state.held_command is CommandKind.ABORT:
         tick.request(VehicleRequest.LAND)
         return _land(_enter(restored, Phase.LAND, tick, "operator abort (while link lost)"), tick)
-    tick.request(VehicleRequest.TAKE_CONTROL)
     if state.held_command is CommandKind.RETURN:
         return _return(_go_home(restored, tick, "operator return (while link lost)"), tick)
     if out_s > config.link_resume_s:

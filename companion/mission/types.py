@@ -127,7 +127,6 @@ class MissionConfig:
 class VehicleRequest(StrEnum):
     """What the mission asks of the vehicle adapter (beyond the setpoints)."""
 
-    TAKE_CONTROL = "take_control"  # arm if needed and enter OFFBOARD / GUIDED
     LAND = "land"  # the autopilot's land mode, where it is
 
 
@@ -286,7 +285,16 @@ class LogEvent:
     detail: str
 
 
-Action = PublishAlert | RequestVehicle | LogEvent
+@dataclass(frozen=True, slots=True)
+class PhaseChange:
+    """The machine entered `phase` from `previous` (one per transition, several per tick)."""
+
+    previous: Phase
+    phase: Phase
+    reason: str
+
+
+Action = PublishAlert | RequestVehicle | LogEvent | PhaseChange
 
 
 @dataclass(frozen=True, slots=True)

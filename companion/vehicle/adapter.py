@@ -7,10 +7,7 @@
                            origin=GeoPoint(42.0, 12.0, 0.0), tlog_path=Path("logs/drone1.tlog"))
     async with VehicleAdapter(config) as vehicle, asyncio.TaskGroup() as tg:
         vehicle.start_tasks(tg)              # receive, heartbeat, link watch, rates, streamer
-        await vehicle.wait_ready(timeout_s=60)
-        await vehicle.arm()
-        await vehicle.takeoff(10.0)
-        await vehicle.start_offboard()       # neutral stream first, then OFFBOARD / GUIDED
+        await vehicle.take_control(height_m=10.0, ready_timeout_s=60)  # ready, arm, GUIDED/OFFBOARD
         for each control tick:
             state = vehicle.state()          # mission ENU frame
             vehicle.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
@@ -39,9 +36,9 @@ from companion.motion import VelocityEnu, VelocityEnvelope
 from companion.vehicle.autopilot import (
     MAV_CMD_DO_SET_MODE,
     Autopilot,
+    AutopilotStrategy,
     FlightMode,
-    mode_name,
-    mode_request,
+    strategy_for,
 )
 from companion.vehicle.commands import CommandAck, CommandClient, CommandPolicy
 from companion.vehicle.linkwatch import LinkState, LinkWatch
@@ -85,7 +82,6 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "SYSTEM_TIME": 1.0,
     "HOME_POSITION": 0.5,
 }
-ARDUPILOT_EXTRA_RATES_HZ: dict[str, float] = {"EKF_STATUS_REPORT": 2.0}
 
 
 class VehicleNotReady(SwarmError):
@@ -327,8 +323,9 @@ class VehicleAdapter:
     async def request_rates(self) -> None:
         """SET_MESSAGE_INTERVAL for each wanted message; a refused one is logged, not fatal."""
         rates = dict(self.config.rates_hz)
-        if self.telemetry.autopilot is Autopilot.ARDUPILOT:
-            rates.update({k: v for k, v in ARDUPILOT_EXTRA_RATES_HZ.items() if k not in rates})
+        strategy = self.strategy
+        if strategy is not None:
+            rates.update({k: v for k, v in strategy.extra_rates_hz.items() if k not in rates})
         for name, rate_hz in rates.items():
             msg_id = getattr(mavlink2, f"MAVLINK_MSG_ID_{name}", None)
             if msg_id is None or not (math.isfinite(rate_hz) and rate_hz > 0.0):
@@ -377,7 +374,8 @@ class VehicleAdapter:
         if before is not LinkState.CONNECTED:
             logger.info("vehicle %d is %s, mode %s, %s", self.config.vehicle_system_id,
                         self.telemetry.autopilot.value,
-                        mode_name(self.telemetry.autopilot, self.telemetry.custom_mode),
+                        strategy_for(self.telemetry.autopilot).mode_name(
+                            self.telemetry.custom_mode),
                         "armed" if self.telemetry.armed else "disarmed")
             self._send(self._heartbeat_msg)  # answer at once: udpin links learn their peer now
             self._configure.set()
@@ -402,6 +400,20 @@ class VehicleAdapter:
     @property
     def autopilot(self) -> Autopilot | None:
         return self.telemetry.autopilot
+
+    @property
+    def strategy(self) -> AutopilotStrategy | None:
+        """How to treat the autopilot on the link (None before its first heartbeat)."""
+        autopilot = self.telemetry.autopilot
+        return None if autopilot is None else strategy_for(autopilot)
+
+    @property
+    def armed(self) -> bool:
+        return self.telemetry.armed
+
+    @property
+    def in_air(self) -> bool:
+        return self.state().in_air
 
     @property
     def link_stats(self) -> LinkStats | None:
@@ -484,16 +496,16 @@ class VehicleAdapter:
                 raise NotConfirmed(MAV_CMD_COMPONENT_ARM_DISARM, what, seen) from None
         return ack
 
-    def _require_autopilot(self) -> Autopilot:
-        autopilot = self.telemetry.autopilot
-        if autopilot is None:
+    def _require_strategy(self) -> AutopilotStrategy:
+        strategy = self.strategy
+        if strategy is None:
             raise LinkError("no heartbeat from the autopilot yet")
-        return autopilot
+        return strategy
 
     async def set_mode(self, mode: FlightMode, *, confirm: bool = True) -> CommandAck:
         """DO_SET_MODE as this autopilot encodes `mode`; waits for the heartbeat to show it."""
-        autopilot = self._require_autopilot()
-        request = mode_request(autopilot, mode, armed=self.telemetry.armed)
+        strategy = self._require_strategy()
+        request = strategy.mode_request(mode, armed=self.telemetry.armed)
         ack = await self.commands.command_long(
             MAV_CMD_DO_SET_MODE, request.param1_base_mode, request.param2_custom_mode,
             request.param3_custom_submode,
@@ -504,37 +516,25 @@ class VehicleAdapter:
                                     self.config.mode_confirm_timeout_s, f"mode {mode.name}")
             except StateTimeout:
                 raise NotConfirmed(MAV_CMD_DO_SET_MODE, f"mode {mode.name}",
-                                   mode_name(autopilot, self.telemetry.custom_mode)) from None
+                                   strategy.mode_name(self.telemetry.custom_mode)) from None
         return ack
 
-    async def takeoff(self, altitude_m: float) -> CommandAck:
-        """Take off to `altitude_m` above home (PX4: NAV_TAKEOFF with an AMSL altitude;
-        ArduPilot: GUIDED, then NAV_TAKEOFF with the altitude above home). Arm first."""
-        if not (math.isfinite(altitude_m) and 0.5 <= altitude_m <= 500.0):
-            raise ValueError(f"takeoff altitude {altitude_m} m is outside 0.5..500")
-        autopilot = self._require_autopilot()
-        nan = math.nan
-        if autopilot is Autopilot.PX4:
-            home_alt_m = self.telemetry.home_alt_m
-            if home_alt_m is None:
-                raise LinkError("no home altitude yet: wait_ready() first")
-            return await self.commands.command_long(
-                MAV_CMD_NAV_TAKEOFF, -1.0, 0.0, 0.0, nan, nan, nan, home_alt_m + altitude_m
-            )
-        if self.telemetry.mode is not FlightMode.OFFBOARD:
-            await self.set_mode(FlightMode.OFFBOARD)
-        return await self.commands.command_long(
-            MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, altitude_m
-        )
+    async def takeoff(self, height_m: float) -> CommandAck:
+        """NAV_TAKEOFF to `height_m` above home, as this autopilot encodes it (arm first; on
+        ArduCopter the vehicle must be in GUIDED)."""
+        if not (math.isfinite(height_m) and 0.5 <= height_m <= 500.0):
+            raise ValueError(f"takeoff height {height_m} m is outside 0.5..500")
+        params = self._require_strategy().takeoff_params(height_m, self.telemetry.home_alt_m)
+        return await self.commands.command_long(MAV_CMD_NAV_TAKEOFF, *params)
 
     async def start_offboard(self) -> CommandAck:
         """Neutral setpoints first, then OFFBOARD (PX4) / GUIDED (ArduPilot); the neutral stream
         goes on until the controller's first `submit` (or `neutral_handover_s` later)."""
-        autopilot = self._require_autopilot()
+        strategy = self._require_strategy()
         cfg = self.config
-        if autopilot is Autopilot.PX4:
+        if strategy.setpoint_before_offboard:
             self.streamer.neutral_for(cfg.px4_offboard_preroll_s + cfg.neutral_handover_s)
-            await self.clock.sleep(cfg.px4_offboard_preroll_s)  # PX4 wants ~1 s of stream first
+            await self.clock.sleep(cfg.px4_offboard_preroll_s)
         else:
             self.streamer.neutral_for(cfg.neutral_handover_s)
         try:
@@ -544,6 +544,15 @@ class VehicleAdapter:
             raise
         self.streamer.neutral_for(cfg.neutral_handover_s)
         return ack
+
+    async def take_control(self, height_m: float, ready_timeout_s: float) -> None:
+        """Wait until the vehicle can fly, then arm if needed and put it under our setpoints
+        (from the ground: the take-off to `height_m` above home, as the autopilot wants it)."""
+        await self.wait_ready(ready_timeout_s)
+        # The setpoint stream and PX4's pre-roll run on the vehicle's clock: wait until its
+        # rate is measured, or a vehicle run faster than real time gets too slow a stream.
+        await self.wait_for(lambda: self.clock.rate_known, 10.0, "the vehicle clock")
+        await self._require_strategy().take_control(self, height_m)
 
     def submit(self, command: VelocityEnu) -> VelocityEnu:
         """The control tick's command (mission ENU); returns what will be sent (clamped)."""
@@ -561,11 +570,11 @@ class VehicleAdapter:
         self.streamer.stop()
         return await self.set_mode(FlightMode.LAND)
 
-    async def wait_altitude(self, altitude_m: float, timeout_s: float,
+    async def wait_altitude(self, height_m: float, timeout_s: float,
                             tolerance_m: float = 0.5) -> None:
-        """Wait until the height above home is within `tolerance_m` below `altitude_m` or above."""
-        await self.wait_for(lambda: self.telemetry.relative_alt_m >= altitude_m - tolerance_m,
-                            timeout_s, f"altitude {altitude_m:.1f} m")
+        """Wait until the height above home is within `tolerance_m` below `height_m` or above."""
+        await self.wait_for(lambda: self.telemetry.relative_alt_m >= height_m - tolerance_m,
+                            timeout_s, f"height {height_m:.1f} m above home")
 
     async def wait_landed(self, timeout_s: float) -> None:
         """Wait until the vehicle is on the ground (landed state, or disarmed)."""

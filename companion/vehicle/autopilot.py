@@ -1,4 +1,7 @@
-"""What the companion knows about each autopilot: detection from HEARTBEAT and its flight modes.
+"""What the companion knows about each autopilot: detection from HEARTBEAT, its flight modes, and
+one strategy object per stack (`Px4`, `ArduCopter`) that holds every difference the companion
+has to respect (mode numbers, how a take-off is commanded, what must stream first, how control is
+taken), so that the adapter and the agent never branch on the autopilot.
 
 This is the companion's own knowledge of PX4 and ArduPilot Copter, written from their public
 documentation (PX4 `px4_custom_mode.h`, ArduCopter `mode.h`); it shares nothing with the stub
@@ -14,9 +17,13 @@ custom_mode, and DO_SET_MODE takes ``param1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`
 from __future__ import annotations
 
 import enum
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Protocol
 
-from swarmcore.errors import CommandUnsupported
+from swarmcore.errors import CommandUnsupported, LinkError
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
@@ -154,7 +161,7 @@ _COPTER_DECODE: dict[int, FlightMode] = {
 }
 
 
-# --- both ------------------------------------------------------------------------------------
+# --- the strategies --------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class ModeRequest:
     """DO_SET_MODE parameters that ask an autopilot for a mode, and the custom_mode to expect."""
@@ -165,37 +172,76 @@ class ModeRequest:
     expected_custom_mode: int
 
 
-def decode_mode(autopilot: Autopilot, custom_mode: int) -> FlightMode:
-    """The mode HEARTBEAT.custom_mode stands for on this autopilot."""
-    if autopilot is Autopilot.PX4:
+def _base_mode(armed: bool) -> float:
+    # The armed flag is kept in the base mode (as MAVSDK does), so a mode change never reads as a
+    # request to disarm.
+    return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0))
+
+
+class AutopilotStrategy(ABC):
+    """One autopilot stack as the companion must treat it."""
+
+    autopilot: Autopilot
+    extra_rates_hz: Mapping[str, float] = {}
+    """Telemetry this stack needs asked for beyond the common set (Hz)."""
+    setpoint_before_offboard: bool = False
+    """The stack accepts OFFBOARD only with a setpoint already streaming (PX4)."""
+
+    @abstractmethod
+    def decode_mode(self, custom_mode: int) -> FlightMode:
+        """The mode HEARTBEAT.custom_mode stands for."""
+
+    @abstractmethod
+    def mode_request(self, mode: FlightMode, *, armed: bool) -> ModeRequest:
+        """DO_SET_MODE parameters for `mode`; CommandUnsupported when there is no such mode."""
+
+    @abstractmethod
+    def mode_name(self, custom_mode: int) -> str:
+        """A human name for a custom_mode, for logs."""
+
+    @abstractmethod
+    def takeoff_params(self, height_m: float, home_alt_amsl_m: float | None) -> tuple[float, ...]:
+        """MAV_CMD_NAV_TAKEOFF's seven parameters for a climb to `height_m` above home."""
+
+    @abstractmethod
+    async def take_control(self, vehicle: VehicleControl, height_m: float) -> None:
+        """Arm if needed and put the vehicle under the companion's setpoints (from the ground:
+        airborne at `height_m` above home, or climbing there under the setpoints)."""
+
+
+class VehicleControl(Protocol):
+    """What a strategy may ask of the vehicle adapter while it takes control."""
+
+    @property
+    def armed(self) -> bool: ...
+    @property
+    def in_air(self) -> bool: ...
+    async def set_mode(self, mode: FlightMode) -> object: ...
+    async def arm(self) -> object: ...
+    async def takeoff(self, height_m: float) -> object: ...
+    async def start_offboard(self) -> object: ...
+    async def wait_altitude(self, height_m: float, timeout_s: float) -> None: ...
+
+
+class Px4(AutopilotStrategy):
+    """PX4: OFFBOARD with a setpoint streaming first; it leaves the ground on velocity setpoints;
+    NAV_TAKEOFF's param7 is an altitude above mean sea level."""
+
+    autopilot = Autopilot.PX4
+    setpoint_before_offboard = True
+
+    def decode_mode(self, custom_mode: int) -> FlightMode:
         return _decode_px4(custom_mode)
-    return _COPTER_DECODE.get(custom_mode, FlightMode.OTHER)
 
-
-def mode_request(autopilot: Autopilot, mode: FlightMode, *, armed: bool) -> ModeRequest:
-    """DO_SET_MODE parameters for `mode`; CommandUnsupported when the autopilot has no such mode.
-
-    The armed flag is kept in the base mode (as MAVSDK does), so a mode change never reads as a
-    request to disarm.
-    """
-    base = float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0))
-    if autopilot is Autopilot.PX4:
+    def mode_request(self, mode: FlightMode, *, armed: bool) -> ModeRequest:
         pair = _PX4_REQUEST.get(mode)
         if pair is None:
             raise CommandUnsupported(MAV_CMD_DO_SET_MODE, result=3, result_name=f"PX4 {mode.name}")
         main_mode, sub_mode = pair
-        return ModeRequest(base, float(main_mode), float(sub_mode), px4_custom_mode(*pair))
-    number = _COPTER_REQUEST.get(mode)
-    if number is None:
-        raise CommandUnsupported(
-            MAV_CMD_DO_SET_MODE, result=3, result_name=f"ArduPilot Copter {mode.name}"
-        )
-    return ModeRequest(base, float(number), 0.0, number)
+        return ModeRequest(_base_mode(armed), float(main_mode), float(sub_mode),
+                           px4_custom_mode(*pair))
 
-
-def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
-    """A human name for a custom_mode, for logs: 'PX4 AUTO.LOITER', 'ArduCopter GUIDED'."""
-    if autopilot is Autopilot.PX4:
+    def mode_name(self, custom_mode: int) -> str:
         main_mode = (custom_mode >> 16) & 0xFF
         sub_mode = (custom_mode >> 24) & 0xFF
         mains = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
@@ -205,8 +251,80 @@ def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
         if main_mode == PX4_MAIN_AUTO:
             text += "." + subs.get(sub_mode, f"sub{sub_mode}")
         return f"PX4 {text}"
-    names = {COPTER_STABILIZE: "STABILIZE", COPTER_ACRO: "ACRO", COPTER_ALT_HOLD: "ALT_HOLD",
-             COPTER_AUTO: "AUTO", COPTER_GUIDED: "GUIDED", COPTER_LOITER: "LOITER",
-             COPTER_RTL: "RTL", COPTER_LAND: "LAND", COPTER_POSHOLD: "POSHOLD",
-             COPTER_BRAKE: "BRAKE", COPTER_SMART_RTL: "SMART_RTL"}
-    return f"ArduCopter {names.get(custom_mode, str(custom_mode))}"
+
+    def takeoff_params(self, height_m: float, home_alt_amsl_m: float | None) -> tuple[float, ...]:
+        if home_alt_amsl_m is None:
+            raise LinkError("no home altitude yet: wait until the vehicle is ready")
+        nan = math.nan
+        return (-1.0, 0.0, 0.0, nan, nan, nan, home_alt_amsl_m + height_m)
+
+    async def take_control(self, vehicle: VehicleControl, height_m: float) -> None:
+        await vehicle.start_offboard()  # a setpoint first, then OFFBOARD
+        if not vehicle.armed:
+            await vehicle.arm()
+
+
+class ArduCopter(AutopilotStrategy):
+    """ArduPilot Copter: GUIDED; it does not leave the ground on velocity targets, so from the
+    ground it is GUIDED, arm, NAV_TAKEOFF (param7 = height above home), then the setpoints
+    (a velocity target ends the take-off). EKF_STATUS_REPORT tells whether it has a position."""
+
+    autopilot = Autopilot.ARDUPILOT
+    extra_rates_hz: Mapping[str, float] = {"EKF_STATUS_REPORT": 2.0}
+    takeoff_wait_s = 60.0
+
+    def decode_mode(self, custom_mode: int) -> FlightMode:
+        return _COPTER_DECODE.get(custom_mode, FlightMode.OTHER)
+
+    def mode_request(self, mode: FlightMode, *, armed: bool) -> ModeRequest:
+        number = _COPTER_REQUEST.get(mode)
+        if number is None:
+            raise CommandUnsupported(
+                MAV_CMD_DO_SET_MODE, result=3, result_name=f"ArduPilot Copter {mode.name}"
+            )
+        return ModeRequest(_base_mode(armed), float(number), 0.0, number)
+
+    def mode_name(self, custom_mode: int) -> str:
+        names = {COPTER_STABILIZE: "STABILIZE", COPTER_ACRO: "ACRO", COPTER_ALT_HOLD: "ALT_HOLD",
+                 COPTER_AUTO: "AUTO", COPTER_GUIDED: "GUIDED", COPTER_LOITER: "LOITER",
+                 COPTER_RTL: "RTL", COPTER_LAND: "LAND", COPTER_POSHOLD: "POSHOLD",
+                 COPTER_BRAKE: "BRAKE", COPTER_SMART_RTL: "SMART_RTL"}
+        return f"ArduCopter {names.get(custom_mode, str(custom_mode))}"
+
+    def takeoff_params(self, height_m: float, home_alt_amsl_m: float | None) -> tuple[float, ...]:
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, height_m)
+
+    async def take_control(self, vehicle: VehicleControl, height_m: float) -> None:
+        if vehicle.in_air:
+            await vehicle.start_offboard()
+            return
+        await vehicle.set_mode(FlightMode.OFFBOARD)  # GUIDED
+        if not vehicle.armed:
+            await vehicle.arm()
+        await vehicle.takeoff(height_m)
+        await vehicle.wait_altitude(min(2.0, height_m * 0.5), self.takeoff_wait_s)
+
+
+STRATEGIES: Mapping[Autopilot, AutopilotStrategy] = {
+    Autopilot.PX4: Px4(),
+    Autopilot.ARDUPILOT: ArduCopter(),
+}
+
+
+def strategy_for(autopilot: Autopilot) -> AutopilotStrategy:
+    return STRATEGIES[autopilot]
+
+
+def decode_mode(autopilot: Autopilot, custom_mode: int) -> FlightMode:
+    """The mode HEARTBEAT.custom_mode stands for on this autopilot."""
+    return STRATEGIES[autopilot].decode_mode(custom_mode)
+
+
+def mode_request(autopilot: Autopilot, mode: FlightMode, *, armed: bool) -> ModeRequest:
+    """DO_SET_MODE parameters for `mode` on this autopilot."""
+    return STRATEGIES[autopilot].mode_request(mode, armed=armed)
+
+
+def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
+    """A human name for a custom_mode, for logs: 'PX4 AUTO.LOITER', 'ArduCopter GUIDED'."""
+    return STRATEGIES[autopilot].mode_name(custom_mode)

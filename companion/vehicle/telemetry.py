@@ -92,6 +92,7 @@ class VehicleState:
     position_time_s: float
     battery_remaining_frac: float | None
     battery_voltage_v: float | None
+    home: GeoPoint | None = None  # HOME_POSITION: altitude above mean sea level
 
     @property
     def in_air(self) -> bool:
@@ -285,6 +286,7 @@ class TelemetryTracker:
             position_time_s=self.position_time_s,
             battery_remaining_frac=self.battery_remaining_frac,
             battery_voltage_v=self.battery_voltage_v,
+            home=self.home,
         )
 
     def readiness(self, wall_s: float, *, position_max_age_s: float = 2.0) -> Readiness:

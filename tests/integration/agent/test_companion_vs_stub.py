@@ -254,9 +254,13 @@ def test_companion_killed_in_flight_the_vehicle_fails_safe(
     flight.group.kill("companion1")
     time.sleep(8.0 / SPEEDUP + 1.0)  # past COM_OF_LOSS_T (1 s) / GUID_TIMEOUT (3 s)
     last = flight.truth()[-1]
-    assert last["armed"] and not last["landed"] and -last["down_m"] > 15.0
-    assert _speed(last) < 0.3  # stopped: holding where it was
-    assert last["mode"] == ("AUTO.LOITER" if autopilot == "px4" else "GUIDED")
+    assert last["armed"] and not last["landed"] and -last["down_m"] > 5.0
+    if autopilot == "px4":
+        # PX4 with default parameters and no RC: offboard loss -> AUTO.RTL (docs/stub.md)
+        assert last["mode"] == "AUTO.RTL"
+    else:
+        # ArduCopter: GUID_TIMEOUT zeroes the velocity target; the mode stays GUIDED
+        assert last["mode"] == "GUIDED" and _speed(last) < 0.3
 
 
 def test_a_vehicle_that_never_gets_ready_is_never_armed(

@@ -59,9 +59,12 @@ def test_vehicle_link_lost_in_any_phase_and_back_soon_resumes_it(phase: Phase) -
     for _ in range(50):
         runner.tick(own=position, vehicle=LINK_DOWN)
     n_requests = len(runner.requests())
-    runner.tick(own=position)
+    out = runner.tick(own=position)
     assert runner.phase is phase
-    assert runner.requests()[n_requests:] == ["take_control"]  # offboard / guided again
+    # Nothing asked of the vehicle: taking it back is the ownership policy's call (it reads the
+    # mode first); the mission only says it has something to fly.
+    assert runner.requests()[n_requests:] == []
+    assert phase is Phase.LAND or out.objective is not None
 
 
 @pytest.mark.parametrize("phase", WORKING)

@@ -30,7 +30,7 @@ def test_waits_for_plan_vehicle_and_battery_then_takes_off() -> None:
 
     out = runner.tick(own=on_ground, vehicle=ON_GROUND)
     assert runner.phase is Phase.TAKEOFF
-    assert runner.requests() == ["take_control"]
+    assert runner.requests() == []  # the vehicle is taken by companion.ownership
     assert runner.state.home == (3.0, 4.0, 0.0)
     # climb straight up from home to the patrol altitude
     assert out.objective is not None and out.objective.mode is ControlMode.GOTO

@@ -152,10 +152,11 @@ async def test_px4_offboard_gets_a_neutral_stream_first_then_the_controller(px4:
 async def test_ardupilot_guided_and_takeoff_altitude_above_home(ardupilot: Rig) -> None:
     a, v = ardupilot.adapter, ardupilot.vehicle
     await a.wait_ready(5.0)
+    await a.set_mode(FlightMode.OFFBOARD)  # the ArduCopter strategy's order: GUIDED, arm, take off
     await a.arm()
     await a.takeoff(12.0)
     mode_cmd = next(m for m in v.seen.commands if m.command == 176)
-    assert (mode_cmd.param1, mode_cmd.param2) == (129.0, 4.0)  # armed, GUIDED
+    assert (mode_cmd.param1, mode_cmd.param2) == (1.0, 4.0)  # custom mode, GUIDED
     takeoff = next(m for m in v.seen.commands if m.command == 22)
     assert takeoff.param7 == 12.0
     await a.rtl()
