@@ -6,7 +6,7 @@ mission ENU frame (metres, origin = the plan's geodetic origin), yaw in radians 
 
 Key expressions (`<m>` is the mission id, `<id>` a drone's system id):
 
-    sar/<m>/drone/<id>/state      DroneState | DroneStatus (no fresh pose), from drone <id>, at a rate
+    sar/<m>/drone/<id>/state      DroneState, or DroneStatus (no fresh pose), from <id>, at a rate
     sar/<m>/drone/<id>/alert      TargetAlert      from drone <id>
     sar/<m>/drone/<id>/plan       PlanOffer        from the ground station, for drone <id>
     sar/<m>/drone/<id>/plan_ack   PlanAck          from drone <id>

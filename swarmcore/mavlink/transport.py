@@ -45,8 +45,9 @@ import os
 import termios
 import time
 import tty
+from collections import Counter
 from collections.abc import AsyncIterator, Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from swarmcore.errors import LinkError
@@ -91,6 +92,7 @@ class LinkStats:
     bad_signature: int = 0
     bad_other: int = 0
     unknown_msgid: int = 0
+    unknown_ids: Counter[int] = field(default_factory=Counter)  # by real message id
     queue_dropped: int = 0
     send_errors: int = 0
 
@@ -428,17 +430,25 @@ class MavlinkTransport:
             if isinstance(msg, mavlink2.MAVLink_bad_data):
                 self._count_bad(msg, peer)
             elif isinstance(msg, mavlink2.MAVLink_unknown):
-                self.stats.unknown_msgid += 1
-                self._badlog.warning(
-                    "unknown", time.monotonic(), "unknown message id %s from %s", msg.get_msgId(),
-                    peer,
-                )
+                self._count_unknown(msg, peer)
             else:
                 self.stats.frames_rx += 1
                 delivered = True
                 self._put(Received(msg, peer, now_wall_s))
         if delivered and self.spec.kind in ("udpin", "tcpin"):
             self._last_peer = peer
+
+    def _count_unknown(self, msg: MAVLinkMessage, peer: Peer) -> None:
+        """A well-formed frame of a message our dialect lacks (newer PX4 sends some): counted
+        by its real id (pymavlink's get_msgId() is a placeholder, -2; the type is UNKNOWN_<id>)
+        and logged once per id."""
+        self.stats.unknown_msgid += 1
+        tail = msg.get_type().rpartition("_")[2]
+        msg_id = int(tail) if tail.isdigit() else -1
+        self.stats.unknown_ids[msg_id] += 1
+        if self.stats.unknown_ids[msg_id] == 1:
+            _log.info("message id %d from %s is not in our MAVLink dialect: ignored (noted once)",
+                        msg_id, peer)
 
     def _count_bad(self, msg: mavlink2.MAVLink_bad_data, peer: Peer) -> None:
         reason = str(getattr(msg, "reason", ""))
