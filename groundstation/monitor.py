@@ -34,7 +34,9 @@ from swarmcore.plan import load_plan
 from swarmcore.wire import (
     AlertKind,
     Channel,
+    ControlHolder,
     DroneState,
+    DroneStatus,
     Keys,
     TargetAlert,
     WireDecoder,
@@ -54,6 +56,7 @@ _RANK = {AlertKind.SUSPECTED: 0, AlertKind.DISMISSED: 1, AlertKind.CONFIRMED: 2,
 class DroneView:
     sysid: int
     state: DroneState | None = None
+    status: DroneStatus | None = None  # its last pose-less state (no fresh position), if newer
     received_s: float | None = None  # monotonic time its last state arrived
     alive: bool | None = None  # liveliness token: True present, False vanished, None unknown
     alerts: int = 0
@@ -86,9 +89,12 @@ class SwarmView:
     def _drone(self, sysid: int) -> DroneView:
         return self.drones.setdefault(sysid, DroneView(sysid))
 
-    def on_state(self, state: DroneState, now_s: float) -> None:
+    def on_state(self, state: DroneState | DroneStatus, now_s: float) -> None:
         drone = self._drone(state.sender)
-        drone.state = state
+        if isinstance(state, DroneState):
+            drone.state, drone.status = state, None
+        else:
+            drone.state, drone.status = None, state  # no ghost: its last pose is not shown
         drone.received_s = now_s
         if drone.alive is False:
             drone.alive = None  # states again after its token went: back, token unknown yet
@@ -109,10 +115,15 @@ class SwarmView:
         self._drone(sysid).alive = alive
 
     def apply(self, message: WireModel, now_s: float) -> None:
-        if isinstance(message, DroneState):
+        if isinstance(message, DroneState | DroneStatus):
             self.on_state(message, now_s)
         elif isinstance(message, TargetAlert):
             self.on_alert(message)
+
+
+def _control(holder: ControlHolder) -> str:
+    """Who flies it; a pilot's hold is shouted, since only the operator's resume ends it."""
+    return "PILOT" if holder is ControlHolder.PILOT else holder.value
 
 
 def _num(value: float, width: int, digits: int = 1) -> str:
@@ -129,8 +140,8 @@ def render(
     lines = [
         f"mission {mission}  drones {len(view.drones)} (ok {up})  targets {len(view.targets)}"
         + (f"  {clock_text}" if clock_text else ""),
-        f"{'drone':>5} {'link':<5} {'phase':<9} {'x_m':>8} {'y_m':>8} {'z_m':>6} {'batt':>5} "
-        f"{'age_s':>6} {'alerts':>6}  target",
+        f"{'drone':>5} {'link':<5} {'phase':<9} {'control':<9} {'x_m':>8} {'y_m':>8} {'z_m':>6} "
+        f"{'batt':>5} {'age_s':>6} {'alerts':>6}  target",
     ]
     if not view.drones:
         lines.append("  (no drone seen yet)")
@@ -138,13 +149,19 @@ def render(
         d = view.drones[sysid]
         s = d.state
         age = "-" if d.received_s is None else f"{now_s - d.received_s:.1f}"
-        if s is None:
-            cells = f"{'-':<9} {'-':>8} {'-':>8} {'-':>6} {'-':>5}"
-            target = "-"
-        else:
-            cells = (f"{s.phase.value:<9} {_num(s.x_m, 8)} {_num(s.y_m, 8)} {_num(s.z_m, 6)} "
-                     f"{s.battery_frac:>5.0%}")
+        if s is not None:
+            cells = (f"{s.phase.value:<9} {_control(s.control):<9} {_num(s.x_m, 8)} "
+                     f"{_num(s.y_m, 8)} {_num(s.z_m, 6)} {s.battery_frac:>5.0%}")
             target = s.target_id or "-"
+        elif d.status is not None:
+            st = d.status
+            battery = "-" if st.battery_frac is None else f"{st.battery_frac:.0%}"
+            cells = (f"{st.phase.value:<9} {_control(st.control):<9} {'-':>8} {'-':>8} {'-':>6} "
+                     f"{battery:>5}")
+            target = st.target_id or "-"
+        else:
+            cells = f"{'-':<9} {'-':<9} {'-':>8} {'-':>8} {'-':>6} {'-':>5}"
+            target = "-"
         lines.append(f"{sysid:>5} {links[sysid]:<5} {cells} {age:>6} {d.alerts:>6}  {target}")
     if view.targets:
         lines.append(f"{'target':<10} {'status':<10} {'x_m':>8} {'y_m':>8} {'by':>3}  reported by")

@@ -1,9 +1,10 @@
-"""`groundstation start | abort | return`: the operator's mission commands over zenoh.
+"""`groundstation start | abort | return | resume`: the operator's mission commands over zenoh.
 
     groundstation start plan/ --in 30          # every drone starts 30 s from now
     groundstation start --mission paper --at 1786000000
     groundstation abort plan/                  # land where you are
     groundstation return plan/ --drone 2       # drone 2 flies home and lands
+    groundstation resume plan/ --drone 2       # drone 2's companion takes it back from a pilot
 
 Each command is published on the mission's broadcast key `sar/<m>/cmd` (or, with `--drone`, on
 `sar/<m>/drone/<id>/cmd`), `--repeat` times `--interval` seconds apart: zenoh delivers only to
@@ -189,6 +190,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     for kind, text in (
         (CommandKind.ABORT, "stop the mission: every drone lands where it is"),
         (CommandKind.RETURN, "stop the mission: every drone flies home and lands"),
+        (CommandKind.RESUME, "hand a drone back to its companion after a pilot (or a spent "
+         "failsafe) took it: the companion takes control and goes on with its mission"),
     ):
         q = subparsers.add_parser(kind.value, help=text, description=text + ".")
         _common(q)

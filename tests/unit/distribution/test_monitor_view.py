@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from groundstation.monitor import SwarmView, render
-from swarmcore.wire import AlertKind, DroneState, Phase, TargetAlert
+from swarmcore.wire import AlertKind, ControlHolder, DroneState, DroneStatus, Phase, TargetAlert
 
 
 def state(sender: int, x_m: float = 1.0, phase: Phase = Phase.PATROL, battery: float = 0.8,
@@ -33,8 +33,21 @@ def test_drones_with_phase_position_battery_and_link_age() -> None:
     text = render(view, 10.5, "paper")
     assert text.splitlines()[0].startswith("mission paper  drones 2 (ok 2)  targets 0")
     r = rows(text)
-    assert r["1"] == ["1", "ok", "patrol", "12.3", "2.0", "20.0", "81%", "0.5", "0", "-"]
-    assert r["2"] == ["2", "ok", "inspect", "1.0", "2.0", "20.0", "80%", "1.5", "0", "T001-0001"]
+    assert r["1"] == ["1", "ok", "patrol", "none", "12.3", "2.0", "20.0", "81%", "0.5", "0", "-"]
+    assert r["2"] == [
+        "2", "ok", "inspect", "none", "1.0", "2.0", "20.0", "80%", "1.5", "0", "T001-0001"
+    ]
+
+
+def test_who_flies_each_drone_and_no_ghost_pose() -> None:
+    view = SwarmView()
+    view.on_state(state(1).model_copy(update={"control": ControlHolder.PILOT}), now_s=1.0)
+    view.on_state(state(2).model_copy(update={"control": ControlHolder.COMPANION}), now_s=1.0)
+    view.on_state(DroneStatus(sender=2, t_s=0.0, phase=Phase.LINK_LOST, battery_frac=0.5,
+                              control=ControlHolder.COMPANION, reason="vehicle link lost"), 2.0)
+    r = rows(render(view, 2.5, "paper"))
+    assert r["1"][3] == "PILOT"
+    assert r["2"][2:8] == ["link_lost", "companion", "-", "-", "-", "50%"]
 
 
 def test_link_states_stale_gone_wait() -> None:
@@ -45,7 +58,7 @@ def test_link_states_stale_gone_wait() -> None:
     view.on_liveliness(2, False)
     view.on_liveliness(3, True)  # a token, no state yet
     r = rows(render(view, 5.0, "m", stale_after_s=2.0))
-    assert r["1"][1] == "stale" and r["1"][7] == "5.0"
+    assert r["1"][1] == "stale" and r["1"][8] == "5.0"
     assert r["2"][1] == "gone"
     assert r["3"][1:3] == ["wait", "-"]
     view.on_state(state(2), now_s=5.0)  # states again: it is back
@@ -62,7 +75,7 @@ def test_targets_keep_their_furthest_status_and_reporters() -> None:
     r = rows(text)
     assert r["T001-0001"] == ["T001-0001", "confirmed", "26.0", "72.3", "1", "1,2"]
     assert r["T003-0001"][1] == "dismissed"
-    assert r["1"][8] == "2" and r["2"][8] == "1"  # alerts each drone sent
+    assert r["1"][9] == "2" and r["2"][9] == "1"  # alerts each drone sent
     assert "targets 2" in text.splitlines()[0]
 
 
