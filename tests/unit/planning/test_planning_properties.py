@@ -3,7 +3,8 @@
 For every area: regions pairwise disjoint, their union the flyable area, equal within 1 %, each
 one connected; at least 99.5 % of each region inside the camera footprint along the path
 (checked here independently of the planner, from poses sampled along the trajectory); no part
-of any path inside a hole or a no-fly zone; every trajectory continuous with bounded speed.
+of any path inside a hole or a no-fly zone; every trajectory continuous with bounded speed, back
+at its start point at the end, and inside the keep-in with its margin.
 """
 
 from __future__ import annotations
@@ -98,8 +99,11 @@ def _check(result: PlanResult, flyable: Polygon, blocked: list[Polygon]) -> None
     rng = np.random.default_rng(0)
     xs, ys = rng.uniform(minx, maxx, 20_000), rng.uniform(miny, maxy, 20_000)
     count = sum(shapely.contains_xy(r, xs, ys).astype(int) for r in regions)
-    inside = shapely.contains_xy(flyable, xs, ys)
-    assert np.all(count[inside] == 1) and np.all(count[~inside] == 0)
+    # Regions are snapped to the 0.1 mm grid: points within 1 mm of the flyable area's edge
+    # (where a snapped region may end a few micrometres short of it) are not judged.
+    inside = shapely.contains_xy(flyable.buffer(-1e-3), xs, ys)
+    outside = ~shapely.contains_xy(flyable.buffer(1e-3), xs, ys)
+    assert np.all(count[inside] == 1) and np.all(count[outside] == 0)
     areas = [r.area for r in regions]
     assert max(areas) / min(areas) - 1.0 <= 0.01
     for r in regions:
@@ -120,6 +124,12 @@ def _check(result: PlanResult, flyable: Polygon, blocked: list[Polygon]) -> None
         assert rate <= params.cruise_speed_m_s * 1.001
         assert step <= params.cruise_speed_m_s * 1.001
         assert traj.sample(traj.start_time_s)[0][:2] == pytest.approx(d.start, abs=1e-3)
+        # Back at the launch point at the end (if any); the keep-in holds every knot and the
+        # launch point with the margin (20 m less the buffer's polygon chords).
+        if d.return_leg:  # planned with launch points
+            assert traj.sample(traj.end_time_s)[0][:2] == pytest.approx(d.start, abs=1e-3)
+        clearance = [result.plan.keep_in_clearance_m(k[1], k[2]) for k in traj.knots]
+        assert min(clearance) >= 19.0
 
 
 @pytest.mark.slow
