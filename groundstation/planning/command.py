@@ -141,9 +141,9 @@ class _Progress:
 
 
 def summary_table(result: PlanResult) -> str:
-    """Per-drone and total metrics as a fixed-width table."""
+    """Per-drone and total metrics as a fixed-width table (entry and back: the transits)."""
     head = (
-        f"{'drone':>5} {'area m2':>11} {'path m':>10} {'entry m':>9} {'turns':>6} "
+        f"{'drone':>5} {'area m2':>11} {'path m':>10} {'entry m':>9} {'back m':>8} {'turns':>6} "
         f"{'time':>9} {'covered':>8} {'ratio':>6}"
     )
     rows = [head, "-" * len(head)]
@@ -157,8 +157,8 @@ def summary_table(result: PlanResult) -> str:
         assert isinstance(m, Metrics)
         return (
             f"{name:>5} {m.area_m2:11.0f} {m.path_length_m:10.0f} {m.entry_length_m:9.0f} "
-            f"{m.turns:6d} {fmt_time(m.flight_time_s):>9} {100 * m.covered_fraction:7.2f}% "
-            f"{m.path_ratio:6.3f}"
+            f"{m.return_length_m:8.0f} {m.turns:6d} {fmt_time(m.flight_time_s):>9} "
+            f"{100 * m.covered_fraction:7.2f}% {m.path_ratio:6.3f}"
         )
 
     rows.extend(row(str(d.sysid), d.metrics) for d in result.drones)

@@ -54,4 +54,5 @@ def test_summary_table_has_a_row_per_drone_and_a_total() -> None:
     rows = [ln.split() for ln in lines if ln and ln.split()[0] in {"1", "2", "3", "all"}]
     assert [r[0] for r in rows] == ["1", "2", "3", "all"]
     assert rows[-1][1] == "60000"  # total area, m^2
-    assert rows[0][6] == "100.00%"
+    assert rows[0][7] == "100.00%"
+    assert rows[0][4] == "0"  # no launch points: no transit back
