@@ -25,7 +25,11 @@ the patrol heights are above each drone's own launch point: a drone whose home i
 `dz = plan.home_offset_m(home_alt)` = `home_alt - origin.alt_m`. A home more than
 `parameters.home_alt_tolerance_m` (25 m by default) above or below the plan's ground is refused
 (`home_offset_m` raises `PlanError`): the plan was made for another site, or the ground
-altitude was not given (a plan at 0 m, sea level, refuses every real site's home).
+altitude was not given (a plan at 0 m, sea level, refuses every real site's home). The mission
+frame is a tangent plane: a point r metres from the origin at a given altitude has z lower by
+about r^2 / (2 x 6371 km) (0.08 m at 1 km, 2 m at 5 km), so over the area (near the origin) the
+drone flies the plan's height above its home's altitude and at a launch point far away slightly
+higher above it.
 
 The keep-in
 -----------
