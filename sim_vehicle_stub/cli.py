@@ -69,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--autopilot", choices=sorted(PERSONALITIES), default="px4")
     p.add_argument("--link", default="udpout:127.0.0.1:14540",
                    help="udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT, tcp:, serial:")
-    p.add_argument("--home", default="42.0,12.0,0", help="LAT,LON[,ALT] (deg, deg, m)")
+    p.add_argument("--home", default="42.0,12.0,0",
+                   help="LAT,LON[,ALT_AMSL] (deg, deg, m above mean sea level): the boot point")
     p.add_argument("--speedup", type=_positive, default=1.0, help="simulated time per wall time")
     p.add_argument("--signing-key", default=None, help="64 hex digits: MAVLink 2 signing on")
     p.add_argument("--truth-log", type=Path, default=None, help="JSON-lines truth log path")

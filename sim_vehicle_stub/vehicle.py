@@ -156,7 +156,13 @@ class VehicleCore:
             self.params.set_initial(name, value)
         if "SYSID_THISMAV" in self.params.names():
             self.params.set_initial("SYSID_THISMAV", config.system_id)
+        # The EKF origin: both autopilots set it where their EKF first has an absolute position,
+        # which is the boot point (--home): the vehicle does not move before. LOCAL_POSITION_NED
+        # and the kinematics' NED frame are about it; the ground is down = 0.
+        self.origin: GeoPoint = config.home
         self.plane = LocalTangentPlane(config.home)
+        # Home, in that frame: the boot point, then wherever the vehicle is when it arms.
+        self.home_ned: Vec3 = (0.0, 0.0, 0.0)
         wind = (
             WindModel(config.wind_speed_m_s, config.wind_seed)
             if config.wind_speed_m_s > 0.0 else None
@@ -185,6 +191,7 @@ class VehicleCore:
         self.low_battery_latched = False
         self.fence_breached = False
         self._ready_announced = False
+        self._broadcasts: list[MAVLinkMessage] = []  # for every peer, sent at the next step
         self._gps_rng = random.Random(config.gps_seed)
         self._gps_offset: Vec3 = (0.0, 0.0, 0.0)
         self._intervals_s: dict[int, float] = {
@@ -424,6 +431,11 @@ class VehicleCore:
         if armed:
             self.hold_target = self.state.position_ned_m
             self.hold_yaw_rad = self.state.yaw_rad
+            # home is reset to the current position at arming (PX4 Commander: set_home_position
+            # on arming; ArduCopter AP_Arming_Copter::arm: set_home_to_current_location)
+            self.home_ned = self.state.position_ned_m
+            if self.personality.name == "ardupilot":
+                self._announce_origin_and_home(now_s)
         else:
             self.setpoint = None
             self.guided_takeoff_down_m = None
@@ -529,13 +541,15 @@ class VehicleCore:
             self.guided_takeoff_down_m = None
         if mode.behaviour is Behaviour.RTL:
             rtl_alt_m = self._p("RTL_RETURN_ALT", "RTL_ALT", 0.01)
-            self.rtl_height_m = max(s.height_m, rtl_alt_m)
-            self.rtl_phase = "land" if math.hypot(s.north_m, s.east_m) < 1.0 else "climb"
-            self.land_point = (0.0, 0.0) if self.rtl_phase == "climb" else (s.north_m, s.east_m)
+            self.rtl_height_m = max(self.height_above_home_m(), rtl_alt_m)
+            home_n, home_e, _ = self.home_ned
+            near = math.hypot(s.north_m - home_n, s.east_m - home_e) < 1.0
+            self.rtl_phase = "land" if near else "climb"
+            self.land_point = (s.north_m, s.east_m) if near else (home_n, home_e)
         if mode.behaviour is Behaviour.LAND:
             self.land_point = (s.north_m, s.east_m)
         if mode.behaviour is Behaviour.TAKEOFF:
-            self.takeoff_down_m = s.down_m - self.params["MIS_TAKEOFF_ALT"]
+            self.takeoff_down_m = self.home_ned[2] - self.params["MIS_TAKEOFF_ALT"]
         _log.info("mode %s -> %s (%s)", previous.name, mode.name, reason)
 
     def _stopping_point(self) -> Vec3:
@@ -556,7 +570,7 @@ class VehicleCore:
             # Commander: NAV_TAKEOFF is a switch to AUTO.TAKEOFF, so it follows the mode rules
             # (accepted while disarmed; the climb starts once armed).
             if math.isfinite(alt_param):
-                height_m = alt_param - self.config.home.alt_m  # PX4: param7 is AMSL
+                height_m = alt_param - self.home_point().alt_m  # PX4: param7 is AMSL
             else:
                 height_m = self.params["MIS_TAKEOFF_ALT"]
             if not 0.5 <= height_m <= 500.0:
@@ -564,7 +578,7 @@ class VehicleCore:
             assert pers.takeoff_mode is not None
             result = self._switch_mode(pers.mode_by_name(pers.takeoff_mode), now_s, extra)
             if result is Refusal.ACCEPTED:
-                self.takeoff_down_m = -height_m
+                self.takeoff_down_m = self.home_ned[2] - height_m
             return result
         if not self.ready(now_s):
             return pers.not_ready_result
@@ -580,7 +594,7 @@ class VehicleCore:
             return Refusal.FAILED
         if not (math.isfinite(alt_param) and 0.5 <= alt_param <= 500.0):
             return Refusal.FAILED
-        self.guided_takeoff_down_m = -alt_param
+        self.guided_takeoff_down_m = self.home_ned[2] - alt_param  # above home
         self.setpoint = None
         return Refusal.ACCEPTED
 
@@ -769,6 +783,9 @@ class VehicleCore:
         if not self._ready_announced and self.ready(now_s):
             self._ready_announced = True
             out.append(self._statustext("EKF position estimate ready (stub)"))
+            self._announce_origin_and_home(now_s)
+        out += self._broadcasts
+        self._broadcasts = []
         out += self._mode_timeouts(now_s)
         command = self._motion_command(now_s)
         self.kin.step(command, dt_s, motors_on=self.armed)
@@ -852,11 +869,12 @@ class VehicleCore:
             return self._land_command(*self.land_point)
         if behaviour is Behaviour.RTL:
             if self.rtl_phase == "climb":
-                return MotionCommand(position_ned_m=(s.north_m, s.east_m, -self.rtl_height_m),
+                return MotionCommand(position_ned_m=(s.north_m, s.east_m, self._rtl_down_m()),
                                      yaw_rad=self.hold_yaw_rad)
             if self.rtl_phase == "return":
                 cruise = self._p("MPC_XY_CRUISE", "WPNAV_SPEED", 0.01)
-                return MotionCommand(position_ned_m=(0.0, 0.0, -self.rtl_height_m),
+                home_n, home_e, _ = self.home_ned
+                return MotionCommand(position_ned_m=(home_n, home_e, self._rtl_down_m()),
                                      speed_xy_m_s=cruise, yaw_rad=self.hold_yaw_rad)
             return self._land_command(*self.land_point)
         return HOVER
@@ -877,11 +895,14 @@ class VehicleCore:
             self.guided_takeoff_down_m = None
             _log.info("GUIDED takeoff complete")
         if behaviour is Behaviour.RTL:
-            if self.rtl_phase == "climb" and s.height_m >= self.rtl_height_m - TARGET_REACHED_M:
+            home_n, home_e, _ = self.home_ned
+            if self.rtl_phase == "climb" and (
+                    self.height_above_home_m() >= self.rtl_height_m - TARGET_REACHED_M):
                 self.rtl_phase = "return"
-            elif self.rtl_phase == "return" and math.hypot(s.north_m, s.east_m) < 0.5:
+            elif self.rtl_phase == "return" and math.hypot(s.north_m - home_n,
+                                                         s.east_m - home_e) < 0.5:
                 self.rtl_phase = "land"
-                self.land_point = (0.0, 0.0)
+                self.land_point = (home_n, home_e)
         return []
 
     def _battery_failsafe(self, now_s: float) -> list[MAVLinkMessage]:
@@ -999,6 +1020,8 @@ class VehicleCore:
             self._next_due_s[msg_id] = due
             if msg_id in _NEEDS_ESTIMATE and not ready:
                 continue
+            if msg_id == _M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN and self.personality.name == "px4":
+                continue  # PX4's stream sends only when the origin changes (announced above)
             if msg_id == _M.MAVLINK_MSG_ID_EKF_STATUS_REPORT and self.personality.name != (
                     "ardupilot"):
                 continue
@@ -1065,14 +1088,36 @@ class VehicleCore:
         return _M.MAVLink_extended_sys_state_message(_M.MAV_VTOL_STATE_MC, landed)
 
     def _geodetic(self, north_m: float, east_m: float, down_m: float) -> GeoPoint:
-        """The geodetic point of a local NED position (the last answer is reused)."""
+        """The geodetic point of a local NED position about the EKF origin (the last answer is
+        reused). The altitude is the origin's minus down, with no curvature term, as the
+        autopilots compute it from their EKF's vertical position (a point on the tangent plane
+        10 km away would otherwise read 8 m higher)."""
         key = (north_m, east_m, down_m)
         if self._geodetic_cache is not None and self._geodetic_cache[0] == key:
             return self._geodetic_cache[1]
-        east, north, up = ned_to_enu(north_m, east_m, down_m)
-        point = self.plane.to_geodetic(east, north, up)
+        flat = self.plane.to_geodetic(east_m, north_m, 0.0)
+        point = GeoPoint(flat.lat_deg, flat.lon_deg, self.origin.alt_m - down_m)
         self._geodetic_cache = (key, point)
         return point
+
+    def _announce_origin_and_home(self, now_s: float) -> None:
+        """The unasked sends when the origin or home is set. ArduPilot (AP_AHRS::set_home) sends
+        HOME_POSITION and GPS_GLOBAL_ORIGIN to every link whenever home is set; PX4 sends
+        GPS_GLOBAL_ORIGIN only when its EKF origin changes (streams/GPS_GLOBAL_ORIGIN.hpp)."""
+        if self.personality.name == "ardupilot":
+            self._broadcasts += [self.home_position(now_s), self.gps_global_origin(now_s)]
+        elif _M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN in self._intervals_s:
+            self._broadcasts.append(self.gps_global_origin(now_s))
+
+    def home_point(self) -> GeoPoint:
+        """Home, geodetic (altitude above mean sea level, as --home gives the origin's)."""
+        return self._geodetic(*self.home_ned)
+
+    def height_above_home_m(self) -> float:
+        return self.home_ned[2] - self.state.down_m
+
+    def _rtl_down_m(self) -> float:
+        return self.home_ned[2] - self.rtl_height_m
 
     def reported_position_ned_m(self) -> Vec3:
         s = self.state
@@ -1086,7 +1131,8 @@ class VehicleCore:
         hdg = round(math.degrees(s.yaw_rad) * 100) % 36000
         return _M.MAVLink_global_position_int_message(
             self.time_boot_ms(now_s), round(point.lat_deg * 1e7),
-            round(point.lon_deg * 1e7), round(point.alt_m * 1000), round(-d * 1000),
+            round(point.lon_deg * 1e7), round(point.alt_m * 1000),
+            round((self.home_ned[2] - d) * 1000),
             round(s.vn_m_s * 100), round(s.ve_m_s * 100), round(s.vd_m_s * 100),
             hdg,
         )
@@ -1105,17 +1151,22 @@ class VehicleCore:
         )
 
     def home_position(self, now_s: float) -> MAVLinkMessage:
-        h = self.config.home
+        """Home: latitude, longitude, altitude above mean sea level (mm), and x, y, z its
+        position in the local frame about the EKF origin."""
+        h = self.home_point()
+        n, e, d = self.home_ned
         return _M.MAVLink_home_position_message(
             round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000),
-            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int((now_s - self.boot_s) * 1e6),
+            n, e, d, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int((now_s - self.boot_s) * 1e6),
         )
 
     def gps_global_origin(self, now_s: float) -> MAVLinkMessage:
-        h = self.config.home
+        """The EKF origin (altitude above mean sea level, mm)."""
+        h = self.origin
+        set_s = self.boot_s + self.config.ready_after_s  # when the EKF set it (PX4 ref_timestamp)
         return _M.MAVLink_gps_global_origin_message(
             round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000),
-            int((now_s - self.boot_s) * 1e6),
+            int((set_s - self.boot_s) * 1e6),
         )
 
     def battery_status(self, now_s: float) -> MAVLinkMessage:

@@ -38,8 +38,11 @@ def test_px4_heartbeat_and_telemetry_about_its_own_home(stubs, clients, unused_u
         assert gpi.alt == round(alt * 1000) and gpi.relative_alt == 0
         lpn = client.wait("LOCAL_POSITION_NED")
         assert (lpn.x, lpn.y, lpn.z) == (0.0, 0.0, 0.0)  # relative to ITS OWN origin
-        origin = client.wait("GPS_GLOBAL_ORIGIN", timeout_s=10.0)
-        assert (origin.latitude, origin.longitude) == (round(lat * 1e7), round(lon * 1e7))
+        # PX4 sends GPS_GLOBAL_ORIGIN once when its EKF sets the origin: ask for it again
+        assert client.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) == 0
+        origin = client.wait("GPS_GLOBAL_ORIGIN")
+        assert (origin.latitude, origin.longitude, origin.altitude) == (
+            round(lat * 1e7), round(lon * 1e7), round(alt * 1000))
         home = client.wait("HOME_POSITION")
         assert home.altitude == round(alt * 1000)
         for msg_type in ("ATTITUDE", "EXTENDED_SYS_STATE", "BATTERY_STATUS", "SYSTEM_TIME"):

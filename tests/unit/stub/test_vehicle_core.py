@@ -3,6 +3,9 @@ offboard stream rule and loss timeout, ArduPilot GUID_TIMEOUT, retried commands,
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import pytest
 
 from sim_vehicle_stub.personality import px4_custom_mode
@@ -215,3 +218,75 @@ def test_gps_noise_is_off_by_default_and_seeded_when_on():
     assert a != noisy_run(4)
     assert max(abs(n) for n, _, _ in a) > 0.05
     assert max(abs(n) for n, _, _ in a) < 6.0  # sigma 1 m: bounded
+
+
+SITE = GeoPoint(42.6285, 13.2863, 950.0)  # the paper's area, about 950 m above sea level
+
+
+def _site_core(autopilot: str) -> VehicleCore:
+    return VehicleCore(StubConfig(home=SITE, autopilot=autopilot, ready_after_s=0.0),
+                       now_s=0.0)
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_heights_above_sea_level_and_above_home(autopilot):
+    """GLOBAL_POSITION_INT.alt and HOME_POSITION.altitude are above mean sea level (mm),
+    relative_alt above home, GPS_GLOBAL_ORIGIN the EKF origin, LOCAL_POSITION_NED about it."""
+    c = _site_core(autopilot)
+    if autopilot == "px4":
+        assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 970.0) == 0
+    else:
+        assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+        assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
+    run(c, 0.0, 15.0)
+    height = -c.state.down_m
+    assert height == pytest.approx(20.0, abs=0.35)
+    gpi = c.global_position_int(15.0)
+    assert gpi.alt == pytest.approx((950.0 + height) * 1000, abs=2)
+    assert gpi.relative_alt == pytest.approx(height * 1000, abs=2)
+    assert c.home_position(15.0).altitude == 950_000
+    origin = c.gps_global_origin(15.0)
+    assert (origin.latitude, origin.longitude, origin.altitude) == (426285000, 132863000, 950_000)
+    assert c.local_position_ned(15.0).z == pytest.approx(-height, abs=1e-3)
+
+
+def test_altitude_has_no_curvature_term_far_from_the_origin():
+    """The autopilots' altitude is the origin's minus the EKF's down: flat, even 10 km away."""
+    c = _site_core("px4")
+    c.kin.state = replace(c.kin.state, north_m=10_000.0, east_m=-3_000.0, down_m=-20.0,
+                          on_ground=False)
+    gpi = c.global_position_int(1.0)
+    assert gpi.alt == 970_000 and gpi.relative_alt == 20_000
+    assert gpi.lat > 426285000 + 800_000  # about 0.09 degrees north
+
+
+def test_home_moves_to_where_the_vehicle_arms_the_origin_does_not():
+    c = _site_core("ardupilot")
+    c.kin.state = replace(c.kin.state, north_m=120.0, east_m=40.0)  # landed elsewhere
+    assert command(c, 1.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert command(c, 1.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    home = c.home_position(1.0)
+    assert (home.x, home.y, home.z) == (120.0, 40.0, 0.0)
+    assert home.latitude > 426285000 and home.altitude == 950_000
+    assert c.gps_global_origin(1.0).latitude == 426285000
+    assert c.local_position_ned(1.0).x == pytest.approx(120.0)
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_origin_and_home_are_announced_when_set(autopilot):
+    """ArduPilot (AP_AHRS::set_home) sends HOME_POSITION and GPS_GLOBAL_ORIGIN whenever home is
+    set (first position, arming); PX4 sends GPS_GLOBAL_ORIGIN when its origin changes only."""
+    c = VehicleCore(StubConfig(home=SITE, autopilot=autopilot, ready_after_s=2.0), now_s=0.0)
+    sent: list[str] = []
+    t = 0.0
+    while t < 12.0 - 1e-9:
+        t += 0.05
+        sent += [m.get_type() for m in c.step(t) + c.telemetry_due(t)]
+    assert sent.count("GPS_GLOBAL_ORIGIN") == 1
+    assert command(c, t, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) == 0
+    if autopilot == "ardupilot":
+        assert sent.count("HOME_POSITION") == 1
+        assert command(c, t, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert {m.get_type() for m in c.step(t + 0.05)} >= {"HOME_POSITION", "GPS_GLOBAL_ORIGIN"}
