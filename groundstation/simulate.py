@@ -47,6 +47,17 @@ from swarmcore.wire import Channel, Keys, WireDecoder
 logger = logging.getLogger(__name__)
 
 PAPER_ORIGIN = GeoPoint(42.6285498, 13.2863428, 0.0)
+PAPER_GROUND_ALT_M = 950.0
+"""The paper's area lies about 950 m above mean sea level: the simulated homes are put there, so
+that the companions meet heights as a real site reports them (GLOBAL_POSITION_INT.alt and
+HOME_POSITION above sea level, relative_alt above home)."""
+DEFAULT_LAUNCH_DISTANCE_M = 15.0
+VEHICLE_PARAMS: dict[str, dict[str, float]] = {
+    # What deploy/px4-params.txt and deploy/ardupilot-params.parm set on a real drone, for the
+    # stub vehicles to fly with the same failsafe choices (tests/unit/test_deploy_files.py).
+    "px4": {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5},
+    "ardupilot": {"GUID_TIMEOUT": 3},
+}
 PAPER_TARGET_M = (26.4166, 72.2725)
 REGION_W_M, REGION_H_M = 200.0, 100.0
 
@@ -104,11 +115,17 @@ class SimulationSpec:
     seed: int = 1
     identify_hold_s: float | None = None
     topology: str = "mesh"  # mesh: every companion connects to every other; router: via this
+    ground_alt_m: float | None = PAPER_GROUND_ALT_M  # the plan's ground (None: the planner's)
+    launch_distance_m: float = DEFAULT_LAUNCH_DISTANCE_M  # paper layout: launch points south
+    home_alt_offsets_m: list[float] = field(default_factory=list)  # per drone, above the ground
     extra_companion_args: list[str] = field(default_factory=list)
 
 
-def paper_area_geojson(drones: int, origin: GeoPoint = PAPER_ORIGIN) -> dict[str, Any]:
-    """The paper's area: one 200 m x 100 m sub-region per drone, in rows of at most three."""
+def paper_area_geojson(
+    drones: int, origin: GeoPoint = PAPER_ORIGIN, launch_distance_m: float = 15.0
+) -> dict[str, Any]:
+    """The paper's area: one 200 m x 100 m sub-region per drone, in rows of at most three, each
+    drone launched `launch_distance_m` south of the area's southern edge."""
     cols = min(drones, 3)
     rows = math.ceil(drones / 3)
     width_m, height_m = cols * REGION_W_M, rows * REGION_H_M
@@ -120,7 +137,7 @@ def paper_area_geojson(drones: int, origin: GeoPoint = PAPER_ORIGIN) -> dict[str
     starts = []
     for i in range(drones):
         x_m = (i + 0.5) * width_m / drones
-        p = plane.to_geodetic(x_m, -15.0, 0.0)
+        p = plane.to_geodetic(x_m, -launch_distance_m, 0.0)
         starts.append(
             {
                 "type": "Feature",
@@ -166,7 +183,8 @@ class Simulation:
         origin_args: list[str] = []
         if area is None:
             area = out / "area.geojson"
-            area.write_text(json.dumps(paper_area_geojson(spec.drones), indent=1))
+            layout = paper_area_geojson(spec.drones, launch_distance_m=spec.launch_distance_m)
+            area.write_text(json.dumps(layout, indent=1))
             origin_args = ["--origin", f"{PAPER_ORIGIN.lat_deg},{PAPER_ORIGIN.lon_deg}"]
         scenario = {
             "seed": spec.seed,
@@ -197,6 +215,7 @@ class Simulation:
             str(spec.recruit_distance_m),
             "--quiet",
             *origin_args,
+            *([] if spec.ground_alt_m is None else ["--ground-alt-m", str(spec.ground_alt_m)]),
         )
         import subprocess
 
@@ -226,7 +245,9 @@ class Simulation:
             self.t0_wall_s = time.time()
             for sysid, mav_port in zip(sysids, mav_ports, strict=True):
                 start = plan.drone(sysid).start_m
-                home = plane.to_geodetic(start[0], start[1], 0.0)
+                offsets = spec.home_alt_offsets_m
+                home_up_m = offsets[(sysid - 1) % len(offsets)] if offsets else 0.0
+                home = plane.to_geodetic(start[0], start[1], home_up_m)  # above sea level
                 autopilot = self._autopilot(sysid)
                 link = (
                     f"udpout:127.0.0.1:{mav_port}"
@@ -249,6 +270,11 @@ class Simulation:
                         str(spec.speedup),
                         "--truth-log",
                         str(self.logs / f"truth{sysid}.jsonl"),
+                        *[
+                            arg
+                            for name, value in VEHICLE_PARAMS[autopilot].items()
+                            for arg in ("--param", f"{name}={value:g}")
+                        ],
                     ),
                 )
             for sysid, mav_port in zip(sysids, mav_ports, strict=True):
@@ -457,6 +483,22 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="simulated detector false positives per frame",
     )
     p.add_argument("--recruit-distance", type=float, default=1000.0, help="metres")
+    p.add_argument(
+        "--ground-alt-m",
+        type=float,
+        help=f"the site's ground above mean sea level, m (default: {PAPER_GROUND_ALT_M:g} for the "
+        "paper's layout; with --area, the planner's: the GeoJSON heights, else 0)",
+    )
+    p.add_argument(
+        "--launch-distance",
+        type=float,
+        default=DEFAULT_LAUNCH_DISTANCE_M,
+        help="paper layout: the drones launch this many metres south of the area (default 15)",
+    )
+    p.add_argument(
+        "--home-alt-offsets",
+        help="'DZ,DZ,...': each drone's home this many metres above the plan's ground (cycled)",
+    )
     p.add_argument("--autopilot", choices=("px4", "ardupilot", "mixed"), default="px4")
     p.add_argument(
         "--speedup",
@@ -499,6 +541,18 @@ def _points(text: str | None, default: list[tuple[float, float]]) -> list[tuple[
     return targets
 
 
+def _numbers(text: str | None) -> list[float]:
+    if text is None:
+        return []
+    try:
+        values = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"bad number list {text!r}: expected 'DZ,DZ,...'") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"bad number list {text!r}: finite numbers only")
+    return values
+
+
 RUN_MARKER = ".sar-swarm-run"  # written into every run directory `simulate` creates
 
 
@@ -535,6 +589,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--drones {args.drones}: 1 to 50")
     if not 0.1 <= args.speedup <= 100:
         raise ConfigError(f"--speedup {args.speedup}: 0.1 to 100")
+    if not 0.0 <= args.launch_distance <= 5000.0:
+        raise ConfigError(f"--launch-distance {args.launch_distance}: 0 to 5000 m")
     out: Path = args.out
     prepare_run_dir(out, args.force)
     spec = SimulationSpec(
@@ -550,6 +606,10 @@ def run(args: argparse.Namespace) -> int:
         timeout_s=args.timeout,
         seed=args.seed,
         identify_hold_s=args.identify_hold,
+        ground_alt_m=args.ground_alt_m if args.ground_alt_m is not None or args.area else (
+            PAPER_GROUND_ALT_M),
+        launch_distance_m=args.launch_distance,
+        home_alt_offsets_m=_numbers(args.home_alt_offsets),
     )
     print(
         f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "

@@ -35,3 +35,23 @@ def test_the_service_runs_flags_the_companion_knows(capsys: pytest.CaptureFixtur
     assert not Path("/etc/sar/companion.yaml").exists()
     assert companion_main(argv) == 2
     assert "/etc/sar/companion.yaml" in capsys.readouterr().err
+
+
+def _params(path: Path) -> dict[str, float]:
+    """NAME VALUE lines (PX4 text) or NAME,VALUE / NAME VALUE (ArduPilot .parm); # comments."""
+    out: dict[str, float] = {}
+    for line in path.read_text().splitlines():
+        words = line.split("#", 1)[0].replace(",", " ").split()
+        if len(words) >= 2:
+            out[words[0]] = float(words[1])
+    return out
+
+
+@pytest.mark.parametrize(("autopilot", "name"), [("px4", "px4-params.txt"),
+                                                  ("ardupilot", "ardupilot-params.parm")])
+def test_the_simulation_flies_the_failsafe_choices_deploy_sets(autopilot: str, name: str) -> None:
+    from groundstation.simulate import VEHICLE_PARAMS
+
+    deployed = _params(DEPLOY / name)
+    for param, value in VEHICLE_PARAMS[autopilot].items():
+        assert deployed[param] == value, f"{param}: simulate {value}, {name} {deployed[param]}"

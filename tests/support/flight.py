@@ -1,0 +1,164 @@
+"""Stub vehicles and companions as real processes over real sockets on loopback, for tests.
+
+    swarm = Swarm(tmp_path, plan_dir, [Drone(1, "px4"), Drone(2, "ardupilot", home_up_m=15)])
+    swarm.start_stubs(); swarm.start_companions()
+    swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol")
+    assert swarm.companion_exit(1) == 0
+    swarm.group.stop_all()
+
+Each stub is launched at its drone's plan start point, `home_up_m` above the plan's ground (its
+`--home` altitude is above mean sea level, as real autopilots report it). PX4 stubs speak
+`udpout` to a companion's `udpin`, ArduPilot stubs serve `tcpin` as ArduPilot SITL does. The
+companions see each other over zenoh on tcp/127.0.0.1 (no multicast).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import socket
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from groundstation.processes import ProcessGroup, free_port
+from swarmcore.geodesy import LocalTangentPlane
+from swarmcore.plan import load_plan
+
+
+def wait_until(what: str, condition: Callable[[], bool], timeout_s: float = 90.0,
+               alive: Callable[[], str | None] = lambda: None) -> None:
+    """Poll `condition` until it holds (fail after `timeout_s`, or as soon as `alive()` names a
+    process that died)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        dead = alive()
+        if dead is not None:
+            pytest.fail(f"{dead} exited while waiting for {what}")
+        time.sleep(0.2)
+    pytest.fail(f"timed out waiting for {what}")
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """Every complete JSON line of a log being written (a torn last line is skipped)."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        with contextlib.suppress(json.JSONDecodeError):
+            out.append(json.loads(line))
+    return out
+
+
+@dataclass
+class Drone:
+    sysid: int
+    autopilot: str = "px4"
+    home_up_m: float = 0.0  # home above the plan's ground
+    home_xy_m: tuple[float, float] | None = None  # default: the plan's start point
+    stub_args: list[str] = field(default_factory=list)
+    companion_args: list[str] = field(default_factory=list)
+    stub_link: str = ""
+    companion_link: str = ""
+    gcs_port: int = 0
+
+
+class Swarm:
+    """Stubs and companions for `drones`, flying the plan in `plan_dir`, logs in tmp/logs."""
+
+    def __init__(self, tmp_path: Path, plan_dir: Path, drones: list[Drone],
+                 speedup: float = 5.0) -> None:
+        self.logs = tmp_path / "logs"
+        self.logs.mkdir(exist_ok=True)
+        self.group = ProcessGroup(self.logs)
+        self.plan_dir = plan_dir
+        self.plan = load_plan(plan_dir / "plan.yaml")
+        self.speedup = speedup
+        self.drones = {d.sysid: d for d in drones}
+        self.zenoh_ports = {d.sysid: free_port(socket.SOCK_STREAM) for d in drones}
+        for d in drones:
+            if d.autopilot == "px4":
+                port = free_port()
+                d.stub_link = f"udpout:127.0.0.1:{port}"
+                d.companion_link = f"udpin:127.0.0.1:{port}"
+            else:
+                port = free_port(socket.SOCK_STREAM)
+                d.stub_link, d.companion_link = f"tcpin:127.0.0.1:{port}", f"tcp:127.0.0.1:{port}"
+
+    def home_of(self, drone: Drone) -> str:
+        x_m, y_m = drone.home_xy_m or self.plan.drone(drone.sysid).start_m
+        home = LocalTangentPlane(self.plan.origin.to_geopoint()).to_geodetic(
+            x_m, y_m, drone.home_up_m
+        )
+        return f"{home.lat_deg:.8f},{home.lon_deg:.8f},{home.alt_m:.3f}"
+
+    def start_stubs(self, *extra: str) -> None:
+        for d in self.drones.values():
+            self.start_stub(d.sysid, *extra)
+
+    def start_stub(self, sysid: int, *extra: str) -> None:
+        d = self.drones[sysid]
+        self.group.start(f"stub{sysid}", [
+            sys.executable, "-m", "sim_vehicle_stub", "--sysid", str(sysid),
+            "--autopilot", d.autopilot, "--link", d.stub_link, "--home", self.home_of(d),
+            "--speedup", str(self.speedup),
+            "--truth-log", str(self.logs / f"truth{sysid}.jsonl"), *d.stub_args, *extra,
+        ])
+
+    def start_companions(self, *extra: str) -> None:
+        for d in self.drones.values():
+            self.start_companion(d.sysid, *extra)
+
+    def start_companion(self, sysid: int, *extra: str) -> None:
+        d = self.drones[sysid]
+        connect = [f"tcp/127.0.0.1:{p}" for s, p in self.zenoh_ports.items() if s < sysid]
+        self.group.start(f"companion{sysid}", [
+            sys.executable, "-m", "companion.cli", "--sysid", str(sysid),
+            "--link", d.companion_link, "--plan", str(self.plan_dir),
+            "--log-dir", str(self.logs),
+            "--listen", f"tcp/127.0.0.1:{self.zenoh_ports[sysid]}",
+            *[arg for c in connect for arg in ("--connect", c)],
+            *d.companion_args, *extra,
+        ])
+
+    # -- what the logs say ---------------------------------------------------------------------
+    def truth(self, sysid: int) -> list[dict[str, Any]]:
+        return read_jsonl(self.logs / f"truth{sysid}.jsonl")
+
+    def flight_log(self, sysid: int) -> list[dict[str, Any]]:
+        return read_jsonl(self.logs / f"drone{sysid}.jsonl")
+
+    def phase(self, sysid: int) -> str | None:
+        ticks = [r for r in self.flight_log(sysid) if r.get("kind") == "tick"]
+        return ticks[-1]["phase"] if ticks else None
+
+    def phases(self, sysid: int) -> list[str]:
+        return [r["detail"] for r in self.flight_log(sysid)
+                if r.get("kind") == "event" and r.get("what") == "phase_change"]
+
+    def events(self, sysid: int, what: str) -> list[dict[str, Any]]:
+        return [r for r in self.flight_log(sysid)
+                if r.get("kind") == "event" and r.get("what") == what]
+
+    def dead(self) -> str | None:
+        """The first stub that is no longer running (a companion may end by itself)."""
+        for name, child in self.group.children.items():
+            if name.startswith("stub") and not child.running:
+                return name
+        return None
+
+    def wait_until(self, what: str, condition: Callable[[], bool], timeout_s: float = 90.0) -> None:
+        wait_until(what, condition, timeout_s, self.dead)
+
+    def companion_exit(self, sysid: int, timeout_s: float = 150.0) -> int:
+        return self.group.children[f"companion{sysid}"].process.wait(timeout=timeout_s)
+
+    def companion_output(self, sysid: int) -> str:
+        return (self.logs / f"companion{sysid}.log").read_text(errors="replace")
