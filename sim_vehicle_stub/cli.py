@@ -2,6 +2,7 @@
 
     sim_vehicle_stub --sysid 1 --autopilot px4 --link udpout:127.0.0.1:14540 --home 42.0,12.0,0
                      [--speedup K] [--signing-key HEX] [--truth-log PATH] [--ready-after-s S]
+                     [--prearm-after-s S]
                      [--offboard-loss-s S] [--px4-set-mode-double-ack] [--guided-timeout-s S]
                      [--battery-mah MAH]
                      [--wind-speed-m-s V --wind-seed N] [--gps-noise-m SIGMA --gps-seed N]
@@ -75,8 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, help="64 hex digits: MAVLink 2 signing on")
     p.add_argument("--truth-log", type=Path, default=None, help="JSON-lines truth log path")
     p.add_argument("--truth-rate-hz", type=_positive, default=10.0)
-    p.add_argument("--ready-after-s", type=_non_negative, default=5.0,
-                   help="simulated seconds until the position estimate is ready")
+    p.add_argument("--ready-after-s", type=_non_negative, default=None,
+                   help="simulated seconds until the EKF has an absolute position "
+                        "(default: px4 5, ardupilot 40)")
+    p.add_argument("--prearm-after-s", type=_non_negative, default=None,
+                   help="simulated seconds until the pre-arm health bit (default: px4 with the "
+                        "position, ardupilot 18 s before it)")
     p.add_argument("--offboard-loss-s", type=_non_negative, default=None,
                    help="PX4 COM_OF_LOSS_T")
     p.add_argument("--px4-set-mode-double-ack", action="store_true",
@@ -142,7 +147,8 @@ def config_from_args(args: argparse.Namespace) -> tuple[StubConfig, RunOptions]:
             raise ConfigError(f"--truth-log: {args.truth_log} is a directory")
     config = StubConfig(
         home=home, system_id=args.sysid, autopilot=args.autopilot,
-        ready_after_s=args.ready_after_s, wind_speed_m_s=args.wind_speed_m_s,
+        ready_after_s=args.ready_after_s, prearm_after_s=args.prearm_after_s,
+        wind_speed_m_s=args.wind_speed_m_s,
         wind_seed=args.wind_seed, gps_noise_m=args.gps_noise_m, gps_seed=args.gps_seed,
         params=params, limits=KinematicLimits(),
         px4_set_mode_double_ack=args.px4_set_mode_double_ack,

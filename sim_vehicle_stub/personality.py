@@ -198,6 +198,11 @@ class Personality:
     unsigned_allowed: frozenset[int] = field(default_factory=frozenset)
     param_bytewise: bool = False  # PX4 sends integer parameters bit-cast into the float field
     flight_sw_version: int = 0
+    force_arm_magic: int = 21196  # COMPONENT_ARM_DISARM param2 that skips the arming checks
+    # Boot timing, simulated seconds: when the EKF has an absolute position, and how long before
+    # that the pre-arm health bit comes (see docs/stub.md, "Readiness").
+    ready_after_s: float = 5.0
+    prearm_lead_s: float = 0.0
 
     def mode_by_name(self, name: str) -> FlightMode:
         for mode in self.modes:
@@ -248,6 +253,11 @@ ARDUPILOT = Personality(
     unsigned_allowed=ARDUPILOT_UNSIGNED_ALLOWED,
     param_bytewise=False,
     flight_sw_version=(4 << 24) | (5 << 16) | (0 << 8) | 255,
+    force_arm_magic=2989,  # GCS_Common.cpp magic_force_arm_value (21196 forces a disarm)
+    # measured on ArduCopter SITL 4.7-dev at 1x: arming in GUIDED possible ~40 s after boot, the
+    # pre-arm health bit ~18 s before that
+    ready_after_s=40.0,
+    prearm_lead_s=18.0,
 )
 
 PERSONALITIES: dict[str, Personality] = {"px4": PX4, "ardupilot": ARDUPILOT}

@@ -48,7 +48,7 @@ from swarmcore.mavlink import MAVLinkMessage, mavlink2
 _log = logging.getLogger(__name__)
 _M = mavlink2
 
-FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that overrides the checks
+FORCE_DISARM_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that disarms in the air (both)
 # PX4 acts on a lost offboard signal this long after COM_OF_LOSS_T has run out (measured on PX4
 # SITL with the default parameters: AUTO.RTL 1.1-1.5 s after the last setpoint, COM_OF_LOSS_T 1 s).
 PX4_FAILSAFE_REACTION_S = 0.3
@@ -106,7 +106,8 @@ class StubConfig:
     system_id: int = 1
     component_id: int = 1
     autopilot: AutopilotName = "px4"
-    ready_after_s: float = 5.0
+    ready_after_s: float | None = None  # EKF absolute position; None: the personality's
+    prearm_after_s: float | None = None  # pre-arm health bit; None: the personality's lead
     wind_speed_m_s: float = 0.0
     wind_seed: int = 0
     gps_noise_m: float = 0.0
@@ -149,6 +150,11 @@ class VehicleCore:
     def __init__(self, config: StubConfig, now_s: float = 0.0) -> None:
         self.config = config
         self.personality: Personality = PERSONALITIES[config.autopilot]
+        self.ready_after_s = (config.ready_after_s if config.ready_after_s is not None
+                              else self.personality.ready_after_s)
+        self.prearm_after_s = (
+            config.prearm_after_s if config.prearm_after_s is not None
+            else max(0.0, self.ready_after_s - self.personality.prearm_lead_s))
         self.sysid = config.system_id
         self.compid = config.component_id
         self.params = ParamStore(self.personality.params, bytewise=self.personality.param_bytewise)
@@ -230,7 +236,13 @@ class VehicleCore:
 
     def ready(self, now_s: float) -> bool:
         """The position estimate exists (the readiness delay has passed)."""
-        return now_s - self.boot_s >= self.config.ready_after_s
+        return now_s - self.boot_s >= self.ready_after_s
+
+    def prearm_ok(self, now_s: float) -> bool:
+        """The pre-arm checks pass (SYS_STATUS PREARM_CHECK healthy). ArduPilot: some 18 s before
+        the EKF's absolute position (measured); PX4: with the position estimate."""
+        passed = now_s - self.boot_s >= self.prearm_after_s
+        return passed and (self.personality.name != "px4" or self.ready(now_s))
 
     def time_boot_ms(self, now_s: float) -> int:
         return max(0, int((now_s - self.boot_s) * 1000.0)) & 0xFFFFFFFF
@@ -382,14 +394,15 @@ class VehicleCore:
     def _cmd_arm(self, p: tuple[float, ...], now_s: float,
                  extra: list[MAVLinkMessage]) -> Refusal:
         arm = p[0]
-        force = math.isfinite(p[1]) and round(p[1]) == FORCE_MAGIC
+        magic = round(p[1]) if math.isfinite(p[1]) else 0
+        pers = self.personality
         if arm not in (0.0, 1.0):
             return Refusal.DENIED
         if arm == 1.0:
             if self.armed:
                 return Refusal.ACCEPTED
-            if not force:
-                if not self.ready(now_s):
+            if magic != pers.force_arm_magic:
+                if not self.prearm_ok(now_s) or (pers.name == "px4" and not self.ready(now_s)):
                     extra.append(self._statustext(self._prearm_reason(), _M.MAV_SEVERITY_CRITICAL))
                     return self.personality.arm_refused_result
                 if not self.mode.armable:
@@ -406,11 +419,16 @@ class VehicleCore:
                     extra.append(self._statustext("Arming denied: battery empty",
                                                   _M.MAV_SEVERITY_CRITICAL))
                     return self.personality.arm_refused_result
+            if pers.name == "ardupilot" and self.mode.needs_position and not self.ready(now_s):
+                # AP_Arming_Copter::mandatory_position_checks, run even when arming is forced
+                extra.append(self._statustext("Arm: Need Position Estimate",
+                                              _M.MAV_SEVERITY_CRITICAL))
+                return Refusal.FAILED
             self._set_armed(True, now_s)
             return Refusal.ACCEPTED
         if not self.armed:
             return Refusal.ACCEPTED
-        if not self.state.landed and not force:
+        if not self.state.landed and magic != FORCE_DISARM_MAGIC:
             extra.append(self._statustext("Disarming denied: not landed",
                                           _M.MAV_SEVERITY_CRITICAL))
             return Refusal.DENIED if self.personality.name == "px4" else Refusal.FAILED
@@ -663,12 +681,14 @@ class VehicleCore:
         if self.mode.behaviour is not Behaviour.EXTERNAL or not self.armed:
             self.counters.setpoints_ignored += 1
             return []
-        if self.personality.name == "ardupilot" and (
-            self.guided_takeoff_down_m is not None or self.state.on_ground
-        ):
-            # ArduPilot ignores guided targets while landed or taking off
-            self.counters.setpoints_ignored += 1
-            return []
+        if self.personality.name == "ardupilot":
+            # mode_guided.cpp: a new target switches the guided sub-mode (set_velaccel,
+            # set_destination), which ends a take-off; landed, the sub-modes only keep the
+            # vehicle on the ground (is_disarmed_or_landed -> make_safe_ground_handling)
+            self.guided_takeoff_down_m = None
+            if self.state.on_ground:
+                self.counters.setpoints_ignored += 1
+                return []
         command, is_velocity = parsed
         self.setpoint = _Setpoint(command, is_velocity, now_s)
         self.guided_stopped = False
@@ -1064,8 +1084,9 @@ class VehicleCore:
         )
         health = sensors
         if not self.ready(now_s):
-            health &= ~(_M.MAV_SYS_STATUS_SENSOR_GPS | _M.MAV_SYS_STATUS_AHRS
-                        | _M.MAV_SYS_STATUS_PREARM_CHECK)
+            health &= ~(_M.MAV_SYS_STATUS_SENSOR_GPS | _M.MAV_SYS_STATUS_AHRS)
+        if not self.prearm_ok(now_s):
+            health &= ~_M.MAV_SYS_STATUS_PREARM_CHECK
         if self.low_battery_latched:
             health &= ~_M.MAV_SYS_STATUS_SENSOR_BATTERY
         return _M.MAVLink_sys_status_message(
@@ -1163,7 +1184,7 @@ class VehicleCore:
     def gps_global_origin(self, now_s: float) -> MAVLinkMessage:
         """The EKF origin (altitude above mean sea level, mm)."""
         h = self.origin
-        set_s = self.boot_s + self.config.ready_after_s  # when the EKF set it (PX4 ref_timestamp)
+        set_s = self.boot_s + self.ready_after_s  # when the EKF set it (PX4 ref_timestamp)
         return _M.MAVLink_gps_global_origin_message(
             round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000),
             int((set_s - self.boot_s) * 1e6),

@@ -127,7 +127,8 @@ def test_px4_message_intervals_honoured(stubs, clients, unused_udp_port):
 def test_arming_refused_until_the_estimate_is_ready(stubs, clients, unused_udp_port, autopilot,
                                                     refused):
     client = clients(unused_udp_port)
-    stubs(stub_args(unused_udp_port, autopilot=autopilot, speedup=2.0, ready_after_s=4.0))
+    stubs([*stub_args(unused_udp_port, autopilot=autopilot, speedup=2.0, ready_after_s=4.0),
+           "--prearm-after-s", "2"])
     client.wait("HEARTBEAT")
     status = client.wait("SYS_STATUS")
     assert not status.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
@@ -138,6 +139,12 @@ def test_arming_refused_until_the_estimate_is_ready(stubs, clients, unused_udp_p
     # Copter::set_mode); the arming check decides
     if autopilot == "ardupilot":
         assert client.set_mode_ap(AP_GUIDED) == M.MAV_RESULT_ACCEPTED
+        # the pre-arm bit comes before the EKF position; arming in GUIDED needs both
+        client.wait("SYS_STATUS", 3.0,
+                    lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+                    and not m.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS)
+        assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
+        client.wait("STATUSTEXT", predicate=lambda m: "Need Position Estimate" in m.text)
     else:
         assert client.set_mode_px4(6) == M.MAV_RESULT_ACCEPTED
         assert client.set_mode_px4(4, 3) == M.MAV_RESULT_ACCEPTED

@@ -290,3 +290,87 @@ def test_origin_and_home_are_announced_when_set(autopilot):
         assert sent.count("HOME_POSITION") == 1
         assert command(c, t, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
         assert {m.get_type() for m in c.step(t + 0.05)} >= {"HOME_POSITION", "GPS_GLOBAL_ORIGIN"}
+
+
+def _prearm_bit(c: VehicleCore, now_s: float) -> bool:
+    return bool(c.sys_status(now_s).onboard_control_sensors_health
+                & M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+def test_ardupilot_boot_timing_defaults_are_the_measured_ones():
+    """ArduCopter SITL 4.7-dev at 1x: the pre-arm bit ~18 s before the EKF's absolute position;
+    arming in GUIDED needs both (~40 s after boot); STABILIZE needs only the pre-arm checks."""
+    c = VehicleCore(StubConfig(home=SITE, autopilot="ardupilot"), now_s=0.0)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0  # disarmed: GUIDED accepted
+    assert not _prearm_bit(c, 21.0)
+    assert command(c, 21.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
+    assert _prearm_bit(c, 23.0) and not c.ready(23.0)
+    assert command(c, 23.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
+    # forcing (2989) skips the pre-arm checks, not the mandatory position check of GUIDED
+    assert command(c, 23.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989) == M.MAV_RESULT_FAILED
+    assert command(c, 23.0, M.MAV_CMD_DO_SET_MODE, 1, 0) == 0  # STABILIZE
+    assert command(c, 23.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert command(c, 23.5, M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
+    assert command(c, 23.5, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert command(c, 39.5, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
+    assert command(c, 40.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+
+
+def test_boot_timing_is_configurable():
+    c = VehicleCore(StubConfig(home=SITE, autopilot="ardupilot", ready_after_s=3.0,
+                               prearm_after_s=1.0), now_s=0.0)
+    assert not _prearm_bit(c, 0.5) and _prearm_bit(c, 1.0) and c.ready(3.0)
+    px4 = VehicleCore(StubConfig(home=SITE), now_s=0.0)
+    assert not _prearm_bit(px4, 4.9) and _prearm_bit(px4, 5.0)
+
+
+def test_ardupilot_velocity_target_during_takeoff_ends_it_and_is_followed():
+    """mode_guided.cpp: set_velaccel switches the sub-mode from TakeOff to VelAccel."""
+    c = core("ardupilot")
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
+    t = run(c, 0.0, 3.0)
+    climbed = -c.state.down_m
+    assert 3.0 < climbed < 15.0
+    t = run(c, t, t + 3.0, each=lambda t: velocity(c, t, 2.0, 0.0, 0.0))
+    assert c.state.vn_m_s == pytest.approx(2.0, abs=0.05)
+    assert abs(c.state.vd_m_s) < 0.05 and -c.state.down_m < climbed + 2.0  # no more climb
+
+
+def test_ardupilot_target_while_landed_keeps_it_on_the_ground():
+    c = core("ardupilot")
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    run(c, 0.0, 2.0, each=lambda t: velocity(c, t, 0.0, 0.0, -2.0))
+    assert c.state.on_ground and c.counters.setpoints_ignored > 0
+
+
+@pytest.mark.parametrize(("autopilot", "mode"), [("ardupilot", 4), ("px4", 3)])
+def test_disarms_itself_about_10_s_after_arming_without_a_takeoff(autopilot, mode):
+    """ArduCopter motors.cpp auto_disarm_check (DISARM_DELAY 10 s); PX4 COM_DISARM_PRFLT 10 s."""
+    c = core(autopilot)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, mode) == 0
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    t = run(c, 0.0, 9.8)
+    assert c.armed
+    run(c, t, 10.2)
+    assert not c.armed
+
+
+def test_ardupilot_after_guid_timeout_brakes_and_keeps_its_position_in_wind():
+    """mode_guided.cpp velaccel_control_run: after GUID_TIMEOUT the velocity target is zeroed and
+    the position controller keeps stabilising position (GUID_OPTIONS bit 4 unset by default): the
+    vehicle brakes and stays near its stopping point, it does not drift away with the wind."""
+    c = VehicleCore(StubConfig(home=SITE, autopilot="ardupilot", ready_after_s=0.0,
+                               wind_speed_m_s=2.0, wind_seed=1), now_s=0.0)
+    assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == 0
+    t = run(c, 0.0, 10.0)
+    velocity(c, t, 3.0, 0.0, 0.0)
+    t = run(c, t, t + 5.0)  # 3 s of target, then the stop
+    stopped = (c.state.north_m, c.state.east_m)
+    run(c, t, t + 30.0)
+    assert math.dist(stopped, (c.state.north_m, c.state.east_m)) < 4.0
+    assert c.mode.name == "GUIDED"
