@@ -1,5 +1,6 @@
 """VehicleCore rules in simulated time (no sockets, no processes): mode encodings, the PX4
-offboard stream rule and loss timeout, ArduPilot GUID_TIMEOUT, retried commands, stream rates."""
+offboard signal and loss actions, modes while disarmed, heights above sea level and home, boot
+timing, ArduCopter take-off and GUID_TIMEOUT, auto-disarm, retried commands, stream rates."""
 
 from __future__ import annotations
 
