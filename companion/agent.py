@@ -19,7 +19,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -153,14 +152,13 @@ class Agent:
         vstate = self.vehicle.state()
         readiness = self.vehicle.readiness()
         link_ok = self.vehicle.link_state is LinkState.CONNECTED
-        last_sent_s = self.vehicle.streamer.stats.last_sent_s
         peers = comms.peers()
         out = self.ticker.step(TickInputs(
             t_s=t_s,
             vehicle=vstate,
             link_ok=link_ok,
             ready=readiness.ready,
-            stream_gap_s=math.inf if last_sent_s is None else t_s - last_sent_s,
+            stream_gap_s=self.vehicle.streamer.longest_gap_s(t_s),
             peers=peers,
             peer_ages_s={i: comms.peer_age_s(i) or 0.0 for i in peers},
             lost=tuple(e.drone_id for e in comms.drain_peer_events() if e.kind in LOST_KINDS),

@@ -40,8 +40,8 @@ class OwnershipConfig:
     retake_window_s: float = 60.0
     retake_spacing_s: float = 3.0
     stall_gap_s: float = 0.5
-    """A HOLD that comes this long after our last setpoint is the autopilot's answer to our
-    stall (PX4's COM_OF_LOSS_T is 1 s); a HOLD while we stream is somebody's choice."""
+    """A HOLD seen after a setpoint gap this long (in the last few seconds) is the autopilot's
+    answer to our stall (PX4's COM_OF_LOSS_T is 1 s); a HOLD while we stream is somebody's."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,7 +61,8 @@ class OwnershipInputs:
     link_ok: bool
     mode: FlightMode
     airborne: bool
-    stream_gap_s: float  # vehicle time since our last setpoint went out (inf: never)
+    stream_gap_s: float  # the longest gap in our setpoint stream over the last few seconds,
+    # ongoing included (a failsafe mode shows in the heartbeat up to a second after its cause)
     wants_control: bool  # the mission has an objective for the vehicle to fly
     resume: bool = False  # the operator said to take the vehicle back
 

@@ -87,7 +87,8 @@ class TickInputs:
     vehicle: VehicleState
     link_ok: bool
     ready: bool
-    stream_gap_s: float  # vehicle seconds since our last setpoint went out (inf: never)
+    stream_gap_s: float  # the longest setpoint gap of the last seconds, ongoing included (inf:
+    # none sent yet): SetpointStreamer.longest_gap_s
     peers: Mapping[int, DroneState] = field(default_factory=dict)  # fresh teammates
     peer_ages_s: Mapping[int, float] = field(default_factory=dict)
     lost: tuple[int, ...] = ()  # teammates vanished, stale or pose-less since the last tick

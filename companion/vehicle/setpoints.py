@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -40,6 +41,8 @@ TYPE_MASK_VELOCITY_YAW_RATE = 1479
 
 
 NEUTRAL = ZERO_VELOCITY
+GAP_NOTED_S = 0.2  # a pause in the stream longer than this is remembered ...
+GAP_WINDOW_S = 3.0  # ... for this long (vehicle seconds)
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,6 +133,7 @@ class SetpointStreamer:
         self._command_s = -math.inf
         self._neutral_until_s = -math.inf
         self._was_streaming = False
+        self._gaps: deque[tuple[float, float]] = deque(maxlen=64)  # (ended at, length) in s
         self.stats = StreamerStats()
         self._bad_log = RateLimitedLog(logger)
 
@@ -195,8 +199,22 @@ class SetpointStreamer:
         self.stats.sent += 1
         if command is NEUTRAL and self._command is None:
             self.stats.sent_neutral += 1
+        last_s = self.stats.last_sent_s
+        if last_s is not None and now_s - last_s > GAP_NOTED_S:
+            self._gaps.append((now_s, now_s - last_s))
         self.stats.last_sent_s = now_s
         return True
+
+    def longest_gap_s(self, now_s: float, window_s: float = GAP_WINDOW_S) -> float:
+        """The longest time without a setpoint going out, among the gaps that ended in the last
+        `window_s` and the one going on now (inf before the first setpoint). An autopilot's
+        failsafe reaches the heartbeat a second or so after the gap that caused it."""
+        last_s = self.stats.last_sent_s
+        if last_s is None:
+            return math.inf
+        while self._gaps and now_s - self._gaps[0][0] > window_s:
+            self._gaps.popleft()
+        return max([now_s - last_s, *(length_s for _, length_s in self._gaps)])
 
     async def run(self) -> None:
         """Tick at the fixed rate until cancelled."""

@@ -167,3 +167,29 @@ def test_limits_must_be_positive() -> None:
         VelocityEnvelope(max_horizontal_m_s=0.0)
     with pytest.raises(ValueError):
         VelocityEnvelope(max_yaw_rate_rad_s=math.nan)
+
+
+def test_the_longest_recent_gap_is_remembered_for_a_few_seconds() -> None:
+    """A failsafe mode reaches the heartbeat a second after the stall that caused it: by then
+    the stream may have resumed, and the gap must still be known."""
+    clock = ManualClock(0.0)
+    streamer = SetpointStreamer(lambda msg: None, clock, LIMITS, 1, stale_after_s=0.25)
+    assert streamer.longest_gap_s(0.0) == math.inf
+    for _ in range(10):
+        streamer.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
+        assert streamer.tick()
+        clock.advance(0.05)
+    clock.advance(1.2)  # the tick stalled
+    streamer.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
+    assert streamer.tick()
+    assert streamer.longest_gap_s(clock.now_s()) == pytest.approx(1.25)
+    clock.advance(1.0)
+    assert streamer.longest_gap_s(clock.now_s()) == pytest.approx(1.25)  # still remembered
+    clock.advance(3.0)
+    assert streamer.longest_gap_s(clock.now_s()) == pytest.approx(4.0)  # now: nothing sent
+    streamer.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
+    streamer.tick()
+    clock.advance(3.1)
+    streamer.submit(VelocityEnu(1.0, 0.0, 0.0, 0.0))
+    streamer.tick()
+    assert streamer.longest_gap_s(clock.now_s()) == pytest.approx(3.1)
