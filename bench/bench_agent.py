@@ -1,6 +1,8 @@
 """Companion control-tick jitter and setpoint rate under load, and peer-state latency over zenoh.
 
     .venv/bin/python bench/bench_agent.py [--quick] [--loads 0,2,4] [--window-s 60]
+                                          [--slow-log-loads 0] [--slow-log-s 0.2]
+                                          [--log-loop-s 30] [--skip-log-loop]
                                           [--probes 2,3] [--probe-loads 0,2] [--probe-s 20]
 
 Part 1, tick and setpoints: one `companion` against one `sim_vehicle_stub`, both real processes
@@ -20,6 +22,10 @@ that end themselves at a deadline) running beside them. Measured:
 - CPU: user+system seconds of the companion and of the stub (from /proc, sampled every second)
   per wall second over the same span as the tick intervals; `CPU others`: cores busy on the
   whole machine (/proc/stat) minus ours, i.e. the other users of a shared machine.
+- slow filesystem: the `--slow-log-loads` cases run the same with the log directory on a
+  simulated slow filesystem (SAR_SLOW_LOG_WRITE_S: every write and flush of the flight log, the
+  tlog and the truth log sleeps `--slow-log-s`, 0.2 s); `ticks logged` = tick records in the
+  flight log / ticks the companion counted (records dropped by a full log queue are missing).
 
 Part 2, peer-state latency: P probe processes (this script with `--probe`), each shaped like a
 companion's traffic: a `swarmcore.bus` session (peer mode, loopback, multicast off, a full mesh as
@@ -33,6 +39,13 @@ not the age of a state when the control tick uses it (up to one tick period, 50 
 the age of the pose inside the state (telemetry to the companion adds its own delay). Both ends
 share one clock (one machine), so there is no clock-offset error.
 
+Part 3, log writing in this process: a 20 Hz asyncio loop writes what a companion's tick writes
+(one `TickRecord` into a `FlightLog`, four frames into a `TlogWriter`) for `--log-loop-s`, with
+normal files, then with every write and flush sleeping `--slow-log-s` (the writer threads), then
+the old way with the slow files (each record written and flushed by the loop itself, 10 s at
+most): the loop's tick intervals, the records found in the file after close, the drops, and how
+long close took.
+
 Every run is bounded in wall time and stops every process it started (ProcessGroup / Simulation),
 also on failure. Prints Markdown tables.
 """
@@ -41,6 +54,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import math
 import os
@@ -49,7 +63,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,6 +72,10 @@ import numpy as np
 
 from groundstation.processes import ProcessGroup, free_ports, with_timeout
 from groundstation.simulate import Simulation, SimulationSpec
+from swarmcore.logrecords import read_jsonl
+from swarmcore.logwriter import SLOW_LOG_ENV
+
+__all__ = ["read_jsonl"]  # bench_swarm.py reads the logs through this module
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 PERIOD_S = 0.05  # the companion's default control rate, 20 Hz
@@ -90,21 +108,6 @@ def latency_stats(latencies_s: Sequence[float]) -> dict[str, float]:
     a = np.asarray(latencies_s, dtype=float) * 1e3
     return {"n": int(a.size), "median_ms": float(np.median(a)),
             "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    records: list[dict[str, Any]] = []
-    if not path.exists():
-        return records
-    with path.open(encoding="utf-8") as f:
-        for line in f:
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a torn last line
-            if isinstance(record, dict):
-                records.append(record)
-    return records
 
 
 def tick_walls(records: list[dict[str, Any]]) -> list[float]:
@@ -142,6 +145,11 @@ def fmt(value: float, digits: int = 1) -> str:
 
 def pct(value: float) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{100 * value:.1f} %"
+
+
+def log_writes(delay_s: float) -> str:
+    """The "log writes" column: normal, or the simulated slow filesystem's delay."""
+    return f"{1e3 * delay_s:g} ms each" if delay_s > 0 else "normal"
 
 
 def loadavg() -> str:
@@ -278,20 +286,43 @@ class TickCase:
     cpu: dict[str, float]
     load_avg: str
     note: str = ""
+    slow_log_s: float = 0.0  # every log write and flush of the processes slept this long
+    tick_records: int = 0  # tick records in the flight log (all of them, start-up included)
 
 
-def run_tick_case(load: int, window_s: float, work: Path) -> TickCase:
-    """One companion + one stub at speed-up 1 for `window_s` wall seconds, with `load` burners."""
-    out = work / f"tick_load{load}"
+@contextlib.contextmanager
+def slow_logs(delay_s: float) -> Iterator[None]:
+    """The processes started inside write their logs as if on a slow filesystem: every write
+    and flush sleeps `delay_s` (swarmcore.logwriter, SAR_SLOW_LOG_WRITE_S)."""
+    if delay_s <= 0.0:
+        yield
+        return
+    before = os.environ.get(SLOW_LOG_ENV)
+    os.environ[SLOW_LOG_ENV] = str(delay_s)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(SLOW_LOG_ENV, None)
+        else:
+            os.environ[SLOW_LOG_ENV] = before
+
+
+def run_tick_case(load: int, window_s: float, work: Path, slow_log_s: float = 0.0) -> TickCase:
+    """One companion + one stub at speed-up 1 for `window_s` wall seconds, with `load` burners,
+    their logs on a simulated slow filesystem if `slow_log_s` > 0."""
+    out = work / (f"tick_load{load}" + (f"_slow{slow_log_s:g}" if slow_log_s > 0 else ""))
     out.mkdir(parents=True)
     spec = SimulationSpec(drones=1, speedup=1.0, timeout_s=window_s)
     load_avg = loadavg()
     with ProcessGroup(out) as burners, CpuSampler() as sampler:
         for i in range(load):
             burners.start(f"burner{i}", burner_argv(window_s + 300.0))
-        Simulation(spec, out).run()
+        with slow_logs(slow_log_s):
+            Simulation(spec, out).run()
     records = read_jsonl(out / "logs" / "drone1.jsonl")
     walls = tick_walls(records)
+    tick_records = len(walls)
     note = "" if walls else "no tick records"
     if walls:
         walls = [w for w in walls if w >= walls[0] + TICK_SKIP_S]
@@ -305,23 +336,29 @@ def run_tick_case(load: int, window_s: float, work: Path) -> TickCase:
         cpu=cpu,
         load_avg=load_avg,
         note=note,
+        slow_log_s=slow_log_s,
+        tick_records=tick_records,
     )
 
 
 def tick_table(cases: list[TickCase]) -> str:
     lines = [
-        "| burners | load avg at start | tick median ms | tick p99 ms | tick max ms | late>1T "
-        "| cnt late | setpoint rate Hz | setpoint p99 ms | setpoint max ms | CPU companion "
-        "| CPU stub | CPU others |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| log writes | burners | load avg at start | tick median ms | tick p99 ms | tick max ms "
+        "| late>1T | cnt late | ticks logged | setpoint rate Hz | setpoint p99 ms "
+        "| setpoint max ms | CPU companion | CPU stub | CPU others |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cases:
         cnt = "-"
+        logged = str(c.tick_records)
         if c.counters and c.counters.get("ticks"):
             cnt = f"{c.counters['late_ticks']}/{c.counters['ticks']}"
+            logged = f"{c.tick_records}/{c.counters['ticks']}"
+        writes = log_writes(c.slow_log_s)
         lines.append(
-            f"| {c.load} | {c.load_avg} | {fmt(c.ticks['median_ms'])} | {fmt(c.ticks['p99_ms'])} "
-            f"| {fmt(c.ticks['max_ms'])} | {pct(c.ticks['late_share'])} | {cnt} "
+            f"| {writes} | {c.load} | {c.load_avg} | {fmt(c.ticks['median_ms'])} "
+            f"| {fmt(c.ticks['p99_ms'])} "
+            f"| {fmt(c.ticks['max_ms'])} | {pct(c.ticks['late_share'])} | {cnt} | {logged} "
             f"| {fmt(c.setpoints['rate_hz'])} | {fmt(c.setpoints['p99_ms'])} "
             f"| {fmt(c.setpoints['max_ms'])} | {fmt(c.cpu.get('companion', math.nan), 2)} "
             f"| {fmt(c.cpu.get('stub', math.nan), 2)} | {fmt(c.cpu.get('others', math.nan), 2)} |"
@@ -494,6 +531,89 @@ def probe_table(results: list[ProbeResult]) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------------------- part 3: logs
+@dataclass
+class LogLoopCase:
+    writer: str  # "thread" (FlightLog, TlogWriter) or "on the loop" (write + flush per record)
+    delay_s: float
+    ticks: dict[str, float]
+    records: int  # tick records asked for
+    in_file: int  # tick records found in the file after close
+    dropped: int
+    close_s: float
+
+
+async def _log_loop(log_dir: Path, delay_s: float, seconds: float, on_loop: bool) -> LogLoopCase:
+    """A 20 Hz asyncio loop that writes what a companion's tick writes (one tick record, four
+    MAVLink frames into the tlog) with every file write and flush sleeping `delay_s`."""
+    from companion.flightlog import FlightLog
+    from companion.vehicle.tlog import TlogWriter
+    from swarmcore.logrecords import TickRecord, encode
+    from swarmcore.logwriter import open_file, slow_opener
+
+    opener = slow_opener(delay_s) if delay_s > 0 else open_file
+    path = log_dir / "drone1.jsonl"
+    frame = bytes(range(40))  # a SET_POSITION_TARGET_LOCAL_NED-sized frame
+    stamps: list[float] = []
+    pose = [1.0, 2.0, 20.0, 0.5]
+    sink = opener(path, "ab") if on_loop else None
+    log = None if on_loop else FlightLog(path, opener=opener)
+    tlog = None if on_loop else TlogWriter(log_dir / "drone1.tlog", opener=opener)
+    next_s = time.monotonic()
+    end_s = next_s + seconds
+    while time.monotonic() < end_s:
+        stamps.append(time.time())
+        record = TickRecord(t_s=time.monotonic(), phase="patrol", pose=pose, vel=pose[:3],
+                            command=pose, neighbours=[[2, 1.0, 2.0, 3.0, 0.1]])
+        if sink is not None:  # the old way: each record written and flushed by the tick
+            sink.write(encode(record))
+            sink.flush()
+        elif log is not None and tlog is not None:
+            log.append(record)
+            for _ in range(4):
+                tlog.write_frame(frame, stamps[-1])
+        next_s += PERIOD_S
+        await asyncio.sleep(max(0.0, next_s - time.monotonic()))
+    close_t0 = time.monotonic()
+    dropped = 0
+    if sink is not None:
+        sink.close()
+    elif log is not None and tlog is not None:
+        log.close()
+        tlog.close()
+        dropped = log.dropped
+    close_s = time.monotonic() - close_t0
+    in_file = sum(1 for r in read_jsonl(path) if r.get("kind") == "tick")
+    return LogLoopCase("on the loop" if on_loop else "thread", delay_s,
+                       interval_stats(stamps, PERIOD_S), len(stamps), in_file, dropped, close_s)
+
+
+def run_log_loop_cases(delay_s: float, seconds: float, work: Path) -> list[LogLoopCase]:
+    cases = []
+    for case_delay_s, on_loop, case_s in ((0.0, False, seconds), (delay_s, False, seconds),
+                                          (delay_s, True, min(seconds, 10.0))):
+        log_dir = work / f"logloop_{'loop' if on_loop else 'thread'}_{case_delay_s:g}"
+        log_dir.mkdir(parents=True)
+        cases.append(asyncio.run(_log_loop(log_dir, case_delay_s, case_s, on_loop)))
+    return cases
+
+
+def log_loop_table(cases: list[LogLoopCase]) -> str:
+    lines = [
+        "| log writes | written by | ticks | interval median ms | p99 ms | max ms "
+        "| late>1T | records in file | dropped | close s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cases:
+        writes = log_writes(c.delay_s)
+        lines.append(
+            f"| {writes} | {c.writer} | {c.records} | {fmt(c.ticks['median_ms'])} "
+            f"| {fmt(c.ticks['p99_ms'])} | {fmt(c.ticks['max_ms'])} "
+            f"| {pct(c.ticks['late_share'])} | {c.in_file} | {c.dropped} | {fmt(c.close_s, 2)} |"
+        )
+    return "\n".join(lines)
+
+
 # ---------------------------------------------------------------------------- command line
 def _ints(text: str) -> list[int]:
     try:
@@ -519,6 +639,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--probes", type=_ints, default=None, help="probe counts (default 2,3)")
     p.add_argument("--probe-loads", type=_ints, default=None, help="burners (default 0,2)")
     p.add_argument("--probe-s", type=float, default=None, help="seconds measured per probe case")
+    p.add_argument("--slow-log-loads", type=_ints, default=None,
+                   help="burners per tick case with the logs on a slow filesystem (default 0)")
+    p.add_argument("--slow-log-s", type=float, default=0.2,
+                   help="seconds every log write and flush sleeps in those cases (default 0.2)")
+    p.add_argument("--log-loop-s", type=float, default=None,
+                   help="seconds per in-process log-writing case (default 30, --quick 10)")
+    p.add_argument("--skip-log-loop", action="store_true", help="no in-process log cases")
     p.add_argument("--skip-ticks", action="store_true", help="only the latency part")
     p.add_argument("--skip-probes", action="store_true", help="only the tick part")
     p.add_argument("--keep", type=Path, help="keep the runs' logs in this (new) directory")
@@ -547,6 +674,10 @@ def resolve(args: argparse.Namespace) -> argparse.Namespace:
         args.probe_loads = [0] if quick else [0, 2]
     if args.probe_s is None:
         args.probe_s = 10.0 if quick else 20.0
+    if args.slow_log_loads is None:
+        args.slow_log_loads = [0]
+    if args.log_loop_s is None:
+        args.log_loop_s = 10.0 if quick else 30.0
     if args.window_s <= 5.0 or args.probe_s <= 1.0:
         raise SystemExit("bench_agent.py: --window-s must be > 5 and --probe-s > 1")
     return args
@@ -572,8 +703,19 @@ def main(argv: list[str] | None = None) -> int:
             for load in args.loads:
                 print(f"bench_agent: tick case, {load} burners, {args.window_s:g} s", flush=True)
                 cases.append(run_tick_case(load, args.window_s, work))
+            for load in args.slow_log_loads:
+                print(f"bench_agent: tick case, {load} burners, {args.window_s:g} s, log writes "
+                      f"of {args.slow_log_s:g} s", flush=True)
+                cases.append(run_tick_case(load, args.window_s, work, args.slow_log_s))
             print("\nControl tick (1 companion + 1 stub, speed-up 1, period 50 ms):\n")
             print(tick_table(cases), flush=True)
+        if not args.skip_log_loop:
+            print(f"bench_agent: log writing in-process, {args.log_loop_s:g} s per case",
+                  flush=True)
+            log_cases = run_log_loop_cases(args.slow_log_s, args.log_loop_s, work)
+            print("\nLog writing from a 20 Hz asyncio loop (one tick record and four tlog frames "
+                  "per tick; this process):\n")
+            print(log_loop_table(log_cases), flush=True)
         if not args.skip_probes:
             results = []
             for load in args.probe_loads:
