@@ -4,7 +4,7 @@
 #   scripts/mission.sh --drones 6          # into run/
 #   scripts/mission.sh run2 --drones 6     # into run2/
 # RUN_DIR (default `run`, relative to the repository) is the first argument that is neither an
-# option nor an option's value. Every option but --force and -h/--help takes a value
+# option nor an option's value (or `--out DIR`). Every option but --force and -h/--help takes a value
 # (`--drones 6` or `--drones=6`). A previous run (a directory `simulate` made and marked) is
 # replaced; any other non-empty directory is refused by `simulate` and nothing is deleted.
 # MISSION_DRY_RUN=1 prints the command instead of running it.
@@ -14,6 +14,8 @@ out=""
 args=()
 while [ $# -gt 0 ]; do
   case "$1" in
+    --out=*) out="${1#--out=}" ;;
+    --out) out="${2:-}"; if [ $# -gt 1 ]; then shift; fi ;;
     --force | -h | --help | --*=*) args+=("$1") ;;
     --) shift; args+=("$@"); break ;;
     -*)

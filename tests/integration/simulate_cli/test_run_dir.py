@@ -111,6 +111,7 @@ def test_mission_sh_takes_the_run_directory_anywhere_and_defaults_to_run() -> No
     assert _dry_run("--drones=6", "run2", "--speedup", "2") == (
         f"{base} run2 --drones=6 --speedup 2"
     )
+    assert _dry_run("--out", "run3", "--drones", "6") == f"{base} run3 --drones 6"
 
 
 def test_mission_sh_passes_force_only_for_a_run_it_made(tmp_path: Path) -> None:
