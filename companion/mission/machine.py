@@ -363,9 +363,30 @@ def _answer_recruitment(state: MissionState, tick: _Tick) -> tuple[MissionState,
             continue
         if math.hypot(record.x_m - own.x_m, record.y_m - own.y_m) > tick.config.recruit_distance_m:
             continue
+        if not _straight_path_inside(tick.config, own, (record.x_m, record.y_m)):
+            continue  # e.g. still in its launch corridor: the CONFIRMED alert repeats
         radius_m = record.ring_radius_m or default_ring_radius_m(1, tick.config.sigma_ca_m)
         return _begin_identification(state, tick, record, radius_m, owner=False), True
     return state, False
+
+
+def _straight_path_inside(
+    config: MissionConfig, own: OwnState, goal: tuple[float, float], step_m: float = 5.0
+) -> bool:
+    """Whether the straight way to `goal` stays inside the keep-in (the area and the launch
+    corridors are not convex: from a corridor, the way to a target may cross the outside)."""
+    keep_in = config.keep_in
+    if keep_in is None:
+        return True
+    length_m = math.hypot(goal[0] - own.x_m, goal[1] - own.y_m)
+    steps = max(1, math.ceil(length_m / step_m))
+    for i in range(steps + 1):
+        f = i / steps
+        x_m = own.x_m + f * (goal[0] - own.x_m)
+        y_m = own.y_m + f * (goal[1] - own.y_m)
+        if keep_in.signed_distance_m(x_m, y_m)[0] < 0.0:
+            return False
+    return True
 
 
 def _begin_identification(

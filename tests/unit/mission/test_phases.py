@@ -369,3 +369,21 @@ def test_the_patrol_waits_while_the_vehicle_is_not_under_our_control() -> None:
     out = runner.tick(dt_s=1.0, own=own(qx, qy, qz))
     assert out.objective is not None and out.objective.mode is ControlMode.TRACK
     assert out.patrol_time_s == pytest.approx(tau_paused + 1.0, abs=0.11)
+
+
+def test_a_teammate_whose_straight_way_leaves_the_keep_in_is_not_recruited_yet() -> None:
+    """An L-shaped keep-in (the area, and a launch corridor going south from its east end): a
+    drone in the corridor would cut across the outside to reach a target in the west, so it
+    declines; once its way is inside (later, or from the area) the repeated alert recruits it."""
+    from companion.control import PolygonArea
+
+    keep_in = PolygonArea(((0.0, 0.0), (200.0, 0.0), (200.0, -300.0), (160.0, -300.0),
+                           (160.0, -40.0), (0.0, -40.0)))
+    tid = make_target_id(3, 1)
+    confirmed = alert(AlertKind.CONFIRMED, tid, 20.0, -20.0, sender=3, ring_radius_m=12.0)
+    config = MissionConfig(drone_id=1, recruit_distance_m=1000.0, keep_in=keep_in)
+    runner = patrolling(config)
+    runner.tick(own=own(180.0, -250.0), alerts=(confirmed,))
+    assert runner.phase is Phase.PATROL
+    runner.tick(own=own(180.0, -30.0), alerts=(confirmed,))
+    assert runner.phase is Phase.IDENTIFY
