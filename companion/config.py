@@ -31,12 +31,13 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from companion.motion import VelocityEnvelope
 from swarmcore.bus import BusConfig
-from swarmcore.errors import ConfigError, one_line
+from swarmcore.errors import ConfigError
 from swarmcore.linkspec import parse_link
+from swarmcore.yamlfile import read_mapping, validated
 
 
 class AgentConfig(BaseModel):
@@ -153,18 +154,7 @@ def load_config(
     path: Path | None, flags: dict[str, Any], overrides: list[str] | None = None
 ) -> AgentConfig:
     """The file (if any), then the flags that were given (not None), then `--set` items."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"cannot read configuration {path}: {exc}") from None
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ConfigError(f"configuration {path} is not a mapping")
-        data = loaded or {}
+    data = read_mapping(path, "configuration", empty_ok=True) if path is not None else {}
     data = _merge(data, {k: v for k, v in flags.items() if v is not None})
     data = _merge(data, parse_overrides(overrides or []))
-    try:
-        return AgentConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(f"bad configuration: {one_line(exc)}") from None
+    return validated(AgentConfig, data, "configuration")

@@ -37,11 +37,11 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, Literal, Self, TypeVar
 
-import yaml
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from swarmcore.errors import ConfigError, SwarmError, one_line
+from swarmcore.errors import ConfigError, SwarmError
+from swarmcore.yamlfile import read_mapping, validated
 
 logger = logging.getLogger(__name__)
 
@@ -97,22 +97,14 @@ class BusConfig(BaseModel):
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> BusConfig:
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            raise ConfigError(f"bad bus configuration: {one_line(exc)}") from None
+        return validated(cls, data, "bus configuration")
 
     @classmethod
     def from_file(cls, path: str | Path) -> BusConfig:
         """A YAML (or JSON) file holding these fields, optionally under a top-level `bus:` key."""
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"cannot read bus configuration {path}: {exc}") from None
-        if isinstance(data, dict) and isinstance(data.get("bus"), dict):
+        data = read_mapping(path, "bus configuration")
+        if isinstance(data.get("bus"), dict):
             data = data["bus"]
-        if not isinstance(data, dict):
-            raise ConfigError(f"bus configuration {path} is not a mapping")
         return cls.from_dict(data)
 
     def to_zenoh(self) -> zenoh.Config:

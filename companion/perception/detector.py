@@ -28,12 +28,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 from shapely.geometry import Point
 
 from companion.perception.camera import CameraModel, CameraPointing, Vec3, footprint, in_view
-from swarmcore.errors import ConfigError, one_line
+from swarmcore.yamlfile import read_mapping, validated
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,20 +95,11 @@ class DetectionScenario(BaseModel):
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> DetectionScenario:
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            raise ConfigError(f"bad detection scenario: {one_line(exc)}") from None
+        return validated(cls, data, "detection scenario")
 
     @classmethod
     def from_file(cls, path: str | Path) -> DetectionScenario:
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"cannot read detection scenario {path}: {exc}") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"detection scenario {path} is not a mapping")
-        return cls.from_dict(data)
+        return cls.from_dict(read_mapping(path, "detection scenario"))
 
     def detection_probability(self, distance_m: float, range_m: float) -> float:
         """Per-frame probability of detecting a target in view at `distance_m`."""
