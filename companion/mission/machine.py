@@ -746,6 +746,18 @@ def _identify(state: MissionState, tick: _Tick) -> _Result:
         identification = replace(identification, last_alert_s=tick.t_s)
     state = replace(state, identification=identification)
     cx, cy, cz = identification.centre
+    away_m = math.hypot(own.x_m - cx, own.y_m - cy)
+    if away_m > identification.radius_m + 2.0 * config.sigma_ca_m:
+        # Far from the ring: straight to its nearest point (the way was checked to lie inside
+        # the keep-in), camera on the target; the ring's spacing is taken up once there. The
+        # ring tasks alone would spiral in, their tangential pull growing with the distance.
+        f = identification.radius_m / away_m
+        x_m, y_m = cx + f * (own.x_m - cx), cy + f * (own.y_m - cy)
+        facing_rad = math.atan2(cy - own.y_m, cx - own.x_m)
+        objective = Objective.goto(x_m, y_m, identification.altitude_m, yaw_rad=facing_rad)
+        return state, MissionOutput(
+            Phase.IDENTIFY, objective, identification.centre, identification.target_id
+        )
     ring = RingSpec(
         identification.radius_m,
         identification.altitude_m,

@@ -387,3 +387,17 @@ def test_a_teammate_whose_straight_way_leaves_the_keep_in_is_not_recruited_yet()
     assert runner.phase is Phase.PATROL
     runner.tick(own=own(180.0, -30.0), alerts=(confirmed,))
     assert runner.phase is Phase.IDENTIFY
+
+
+def test_a_far_recruit_flies_straight_to_the_ring_then_takes_its_place_on_it() -> None:
+    tid = make_target_id(3, 1)
+    confirmed = alert(AlertKind.CONFIRMED, tid, 200.0, 0.0, sender=3, ring_radius_m=12.0)
+    runner = patrolling(MissionConfig(drone_id=1, recruit_distance_m=1000.0))
+    out = runner.tick(own=own(0.0, 0.0), alerts=(confirmed,))
+    assert runner.phase is Phase.IDENTIFY and out.objective is not None
+    assert out.objective.mode is ControlMode.GOTO
+    ref = out.objective.reference
+    assert ref is not None and (ref.x_m, ref.y_m) == pytest.approx((188.0, 0.0))
+    assert out.camera_target == (200.0, 0.0, 0.0)
+    out = runner.tick(own=own(185.0, 0.0))
+    assert out.objective is not None and out.objective.mode is ControlMode.RING
