@@ -59,7 +59,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_agent as ba  # bench/ is not a package: imported from this script's folder
 import groundstation.simulate as simulate_module
 from groundstation.processes import ProcessGroup, free_ports, with_timeout
-from groundstation.simulate import Simulation, SimulationSpec
+from groundstation.scenario import SimulationSpec
+from groundstation.simulate import Simulation
 
 PERIOD_S = ba.PERIOD_S
 STARTUP_PER_DRONE_S = 1.2

@@ -1,5 +1,5 @@
 """The mission plan (`plan.yaml`): the one format the ground-station planner writes and the
-companion reads.
+companion reads. (Over 500 lines: the format's documentation lives here with its models.)
 
 A plan is versioned (`format_version`), validated on load (a bad file raises one
 `swarmcore.errors.PlanError` naming what is wrong and where) and saved atomically (a temp file in

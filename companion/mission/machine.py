@@ -14,6 +14,10 @@ diagram and the definitions; in short:
 
 Whether the vehicle is the companion's to fly is not decided here but by `companion.ownership`
 (fed with the mission's objective): the machine only learns it (`VehicleStatus.in_control`).
+
+Over 500 lines on purpose: one transition function, one handler per phase, sharing the tick's
+context and the phase-entry helper; a phase's rules read best next to the others it hands over
+to. The target book (`targets.py`) and the types (`types.py`) are apart already.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
 """The MAVLink vehicle adapter: one object per drone between the agent and its autopilot.
+(Over 500 lines: one link's lifecycle, handler table, waits and actions share its state; the
+telemetry, commands, setpoints, link watch and autopilot strategies are apart already.)
 
     from companion.vehicle import VehicleAdapter, VehicleConfig, VelocityEnu
     from swarmcore.geodesy import GeoPoint

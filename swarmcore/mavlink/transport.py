@@ -1,5 +1,8 @@
 """An asyncio MAVLink 2 transport over UDP, TCP or a serial line; no blocking calls.
 
+(Over 500 lines: three link kinds behind one class, and the receive path that must never raise,
+with its bad-input counting, belong together.)
+
 One `MavlinkTransport` owns one link (a `swarmcore.linkspec.LinkSpec`). It packs and parses with
 pymavlink's generated codec (one codec per remote peer, so sequence numbers, parser state and
 signing streams are per peer), delivers every good inbound message with the peer it came from,

@@ -50,7 +50,7 @@ def _params(path: Path) -> dict[str, float]:
 @pytest.mark.parametrize(("autopilot", "name"), [("px4", "px4-params.txt"),
                                                   ("ardupilot", "ardupilot-params.parm")])
 def test_the_simulation_flies_the_failsafe_choices_deploy_sets(autopilot: str, name: str) -> None:
-    from groundstation.simulate import VEHICLE_PARAMS
+    from groundstation.scenario import VEHICLE_PARAMS
 
     deployed = _params(DEPLOY / name)
     for param, value in VEHICLE_PARAMS[autopilot].items():

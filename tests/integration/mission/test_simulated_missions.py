@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from groundstation.report import RunLogs, write_report
-from groundstation.simulate import Fault, Simulation, SimulationSpec
+from groundstation.scenario import Fault, SimulationSpec
+from groundstation.simulate import Simulation
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(600)]
 
