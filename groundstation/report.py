@@ -52,6 +52,7 @@ class DroneTrack:
     sysid: int
     t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # truth (or telemetry)
     xyz_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    height_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # truth: above own home
     truth: bool = False
     ticks: list[TickRecord] = field(default_factory=list)
     events: list[EventRecord] = field(default_factory=list)
@@ -132,6 +133,7 @@ class RunLogs:
             track.xyz_m = np.array(
                 [self.plane.to_enu(GeoPoint(r.lat_deg, r.lon_deg, r.alt_m)) for r in truth]
             )
+            track.height_m = np.array([-r.down_m for r in truth])
         else:  # no truth: the companion's telemetry
             posed = [r for r in track.ticks if r.pose]
             track.t_s = np.array([self.t_of(r) for r in posed])
@@ -215,6 +217,30 @@ def coverage(logs: RunLogs) -> tuple[float, dict[str, float]]:
     seen = unary_union(shapes)
     per_region = {s: float(seen.intersection(r).area / r.area) for s, r in regions.items()}
     return float(seen.intersection(area).area / area.area), per_region
+
+
+PATROL_SETTLE_S = 5.0  # mission seconds after entering patrol (the end of the climb, a rejoin)
+HEIGHT_TOLERANCE_M = 1.0
+
+
+def patrol_heights(logs: RunLogs) -> dict[str, dict[str, float] | None]:
+    """Per drone, its height above its own launch point while patrolling, from the truth log
+    (the vehicle's own -down_m about its home): median, min and max (None without truth)."""
+    out: dict[str, dict[str, float] | None] = {}
+    for sysid, track in logs.tracks.items():
+        if not track.truth or not len(track.t_s):
+            out[str(sysid)] = None
+            continue
+        keep = np.zeros(len(track.t_s), dtype=bool)
+        for start, end in track.phase_intervals("patrol", logs.t_of):
+            keep |= (track.t_s >= start + PATROL_SETTLE_S) & (track.t_s <= end)
+        heights = track.height_m[keep]
+        out[str(sysid)] = None if not len(heights) else {
+            "median": round(float(np.median(heights)), 3),
+            "min": round(float(heights.min()), 3),
+            "max": round(float(heights.max()), 3),
+        }
+    return out
 
 
 def target_reports(logs: RunLogs) -> list[dict[str, Any]]:
@@ -500,6 +526,8 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
     matched = {t.get("true_name") for t in identified if _error_m(t) <= MATCH_RADIUS_M}
     true_names = {t.get("name") for t in logs.true_targets}
     flew = [s for s in logs.tracks if s not in killed]
+    heights = patrol_heights(logs)
+    altitude_m = logs.plan.parameters.altitude_m
     summary: dict[str, Any] = {
         "drones": sorted(logs.tracks),
         "targets": targets,
@@ -528,6 +556,8 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
             ),
             1,
         ),
+        "patrol_height_m": {"planned": altitude_m, "source": "stub truth logs (above home)",
+                            "by_drone": heights},
         "mission_time_s": round(logs.mission_end_s(), 2),
         "speedup": logs.speedup,
         "final_states": finals,
@@ -540,6 +570,10 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
             ),
             "all_surviving_drones_landed": landed_ok,
             "separation_above_bound": whole is not None and whole >= bound,
+            "patrol_height_within_1_m": all(
+                h is None or abs(h[k] - altitude_m) <= HEIGHT_TOLERANCE_M
+                for h in heights.values() for k in ("min", "max")
+            ),
         },
     }
     summary["success"] = all(summary["checks"].values())
@@ -566,6 +600,15 @@ def summary_text(summary: dict[str, Any]) -> str:
         f"coverage: {100 * summary['coverage_fraction']:.1f} % of the area; by region: "
         + ", ".join(f"{s}: {100 * f:.1f} %" for s, f in summary["coverage_by_region"].items())
         + f"; uncovered {summary['uncovered_area_m2']:.0f} m^2"
+    )
+    heights = summary["patrol_height_m"]
+    lines.append(
+        f"patrol height above the launch point (planned {heights['planned']:g} m): "
+        + ", ".join(
+            f"{sysid}: -" if h is None
+            else f"{sysid}: {h['median']:.2f} m ({h['min']:.2f}-{h['max']:.2f})"
+            for sysid, h in heights["by_drone"].items()
+        )
     )
     for sysid, s in summary["final_states"].items():
         lines.append(f"drone {sysid}: {s}")

@@ -33,12 +33,13 @@ TARGET = {"name": "target-1", "x_m": 50.0, "y_m": 40.0}
 
 
 def _truth(
-    plane: LocalTangentPlane, sysid: int, t_s: float, x_m: float, landed: bool
+    plane: LocalTangentPlane, sysid: int, t_s: float, x_m: float, landed: bool,
+    height_m: float = 20.0,
 ) -> TruthRecord:
-    p = plane.to_geodetic(x_m, 10.0, 20.0)
+    p = plane.to_geodetic(x_m, 10.0, height_m)
     return TruthRecord(
         time_s=t_s, sysid=sysid, autopilot="px4", lat_deg=p.lat_deg, lon_deg=p.lon_deg,
-        alt_m=p.alt_m, north_m=0.0, east_m=0.0, down_m=-20.0, vn_m_s=0.0, ve_m_s=0.0,
+        alt_m=p.alt_m, north_m=0.0, east_m=0.0, down_m=-height_m, vn_m_s=0.0, ve_m_s=0.0,
         vd_m_s=0.0, yaw_rad=0.0, mode="AUTO.LAND" if landed else "OFFBOARD", armed=not landed,
         landed=landed, ready=True, battery_remaining=0.8, battery_v=16.0, fence_breached=False,
         commands_executed=3, wall_s=WALL0_S + t_s / SPEEDUP,
@@ -57,6 +58,8 @@ def make_run(
     truth: bool = True,
     patrol_done: tuple[int, ...] = (1, 2),
     targets: list[dict[str, Any]] | None = None,
+    patrol_until_s: float = 5.0,
+    height_m: float = 20.0,
 ) -> Path:
     """Two drones 200 m apart flying east for 20 mission seconds; drone 1 reports a target
     (suspected at 5 s, confirmed at 8 s, identified at 12 s) at `estimate_m`."""
@@ -73,7 +76,7 @@ def make_run(
         truth_log = TruthLog(run / "logs" / f"truth{sysid}.jsonl") if truth else None
         for i in range(41):
             t_s = i * 0.5
-            phase = "patrol" if t_s < 5 else ("inspect" if t_s < 12 else "identify")
+            phase = "patrol" if t_s < patrol_until_s else ("inspect" if t_s < 12 else "identify")
             phase = "landed" if t_s >= 19 else phase
             log.append(
                 TickRecord(
@@ -83,7 +86,9 @@ def make_run(
                 )
             )  # fmt: skip
             if truth_log is not None:
-                truth_log.append(_truth(plane, sysid, t_s, x0 + t_s, landed=t_s >= 19))
+                truth_log.append(
+                    _truth(plane, sysid, t_s, x0 + t_s, landed=t_s >= 19, height_m=height_m)
+                )
         if sysid == 1:
             for kind, t_s in (("suspected", 5.0), ("confirmed", 8.0), ("identified", 12.0)):
                 log.append(_alert(kind, *estimate_m, t_s))
@@ -195,3 +200,15 @@ def test_write_report_writes_the_summary_and_figures(
     assert (run / "summary.txt").read_text() == capsys.readouterr().out
     assert all((run / p).is_file() for p in summary["figures"])
     assert math.isfinite(summary["mission_time_s"])
+
+
+@pytest.mark.parametrize(("height_m", "ok"), [(20.0, True), (20.9, True), (18.5, False)])
+def test_the_patrol_height_above_the_launch_point_is_checked_from_the_truth(
+    tmp_path: Path, height_m: float, ok: bool
+) -> None:
+    run = make_run(tmp_path, patrol_until_s=11.0, height_m=height_m)
+    summary = summarize(RunLogs(run))
+    heights = summary["patrol_height_m"]["by_drone"]
+    assert heights["1"]["median"] == pytest.approx(height_m)
+    assert summary["checks"]["patrol_height_within_1_m"] is ok
+    assert "patrol height above the launch point (planned 20 m)" in summary_text(summary)
