@@ -27,7 +27,7 @@ from typing import NoReturn
 from sim_vehicle_stub.kinematics import KinematicLimits
 from sim_vehicle_stub.personality import PERSONALITIES
 from sim_vehicle_stub.server import RunOptions, run_stub
-from sim_vehicle_stub.vehicle import StubConfig
+from sim_vehicle_stub.state import StubConfig
 from swarmcore.errors import ConfigError, LinkError
 from swarmcore.geodesy import parse_lat_lon_alt
 from swarmcore.linkspec import parse_link

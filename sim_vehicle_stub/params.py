@@ -1,7 +1,9 @@
-"""The parameter protocol's store: typed values, ranges, and the wire encoding of integers.
+"""The parameter protocol: the store (typed values, ranges, the wire encoding of integers) and
+the answers to PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET.
 
 PX4 puts integer parameters bit for bit into PARAM_VALUE's float field (MAVLink's
-"bytewise" encoding); ArduPilot converts them to float (C cast). Both are modelled.
+"bytewise" encoding); ArduPilot converts them to float (C cast). Both are modelled. A refused
+PARAM_SET is answered with the value in force; an unknown name gets no answer, as on both.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import math
 import struct
 
 from sim_vehicle_stub.personality import ParamSpec, ParamType
+from swarmcore.mavlink import MAVLinkMessage, mavlink2
 
 
 def _param_id(raw: str | bytes) -> str:
@@ -85,3 +88,34 @@ class ParamStore:
             except (OverflowError, struct.error):
                 return math.nan
         return wire_value
+
+
+def param_value(store: ParamStore, name: str) -> MAVLinkMessage:
+    """PARAM_VALUE for one parameter (its index and the count included)."""
+    spec = store.spec(name)
+    return mavlink2.MAVLink_param_value_message(
+        name.encode("ascii"), store.encode(name), int(spec.ptype), len(store),
+        store.index_of(name),
+    )
+
+
+def answer_request_list(store: ParamStore) -> list[MAVLinkMessage]:
+    return [param_value(store, name) for name in store.names()]
+
+
+def answer_request_read(store: ParamStore, msg: MAVLinkMessage) -> list[MAVLinkMessage]:
+    name = store.lookup(msg.param_id, int(msg.param_index))
+    return [param_value(store, name)] if name is not None else []
+
+
+def apply_param_set(store: ParamStore, msg: MAVLinkMessage,
+                    read_only: frozenset[str] = frozenset()) -> tuple[list[MAVLinkMessage], bool]:
+    """PARAM_SET: (the answer, whether a value changed). Unknown name: no answer."""
+    name = store.lookup(msg.param_id, -1)
+    if name is None:
+        return [], False
+    changed = False
+    if name not in read_only:
+        value = store.decode(name, float(msg.param_value), int(msg.param_type))
+        changed = store.set(name, value)
+    return [param_value(store, name)], changed  # the value now in force (old one if refused)

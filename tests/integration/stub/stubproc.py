@@ -29,6 +29,7 @@ PX4_TAKEOFF = (4 << 16) | (2 << 24)
 PX4_LAND = (4 << 16) | (6 << 24)
 PX4_RTL = (4 << 16) | (5 << 24)
 AP_GUIDED, AP_LOITER, AP_RTL, AP_LAND = 4, 5, 6, 9
+STARTUP_WALL_S = 20.0  # a stub process's start plus its readiness delay, on a loaded machine
 VELOCITY_YAWRATE_MASK = 1479
 POSITION_MASK = 3576
 
@@ -177,7 +178,11 @@ class RawClient:
                 received.append(msg)
         return received
 
-    def wait_ready(self, timeout_s: float = 10.0) -> None:
+    def first_heartbeat(self, timeout_s: float = STARTUP_WALL_S) -> Any:
+        """The stub's first HEARTBEAT (a process start can take seconds on a loaded machine)."""
+        return self.wait("HEARTBEAT", timeout_s)
+
+    def wait_ready(self, timeout_s: float = STARTUP_WALL_S) -> None:
         gps = M.MAV_SYS_STATUS_SENSOR_GPS
         self.wait("SYS_STATUS", timeout_s, lambda m: m.onboard_control_sensors_health & gps)
 

@@ -28,7 +28,7 @@ def test_px4_heartbeat_and_telemetry_about_its_own_home(stubs, clients, unused_u
         stubs([*stub_args(port, home=f"{lat},{lon},{alt}"), "--sysid", str(sysid)])
         links.append(client)
     for (lat, lon, alt), client in zip(homes, links, strict=True):
-        hb = client.wait("HEARTBEAT")
+        hb = client.first_heartbeat()
         assert hb.autopilot == M.MAV_AUTOPILOT_PX4 and hb.type == M.MAV_TYPE_QUADROTOR
         assert hb.custom_mode == PX4_LOITER
         assert hb.get_srcComponent() == 1
@@ -54,7 +54,7 @@ def test_px4_heartbeat_and_telemetry_about_its_own_home(stubs, clients, unused_u
 def test_timesync_and_autopilot_version(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     stubs(stub_args(unused_udp_port))
-    client.wait("HEARTBEAT")
+    client.first_heartbeat()
     client.mav.timesync_send(0, 123456789)
     ts = client.wait("TIMESYNC", predicate=lambda m: m.ts1 == 123456789)
     assert ts.tc1 > 0
@@ -74,7 +74,7 @@ def _rate_hz(messages: list, msg_type: str) -> float:
 def test_ardupilot_streams_little_until_asked(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     stubs(stub_args(unused_udp_port, autopilot="ardupilot", speedup=10.0))
-    hb = client.wait("HEARTBEAT")
+    hb = client.first_heartbeat()
     assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0  # STABILIZE
     client.wait_ready()
     seen = {m.get_type() for m in client.collect(0.5)}  # 5 s simulated
@@ -129,7 +129,7 @@ def test_arming_refused_until_the_estimate_is_ready(stubs, clients, unused_udp_p
     client = clients(unused_udp_port)
     stubs([*stub_args(unused_udp_port, autopilot=autopilot, speedup=2.0, ready_after_s=4.0),
            "--prearm-after-s", "2"])
-    client.wait("HEARTBEAT")
+    client.first_heartbeat()
     status = client.wait("SYS_STATUS")
     assert not status.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
     assert not status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
@@ -158,7 +158,7 @@ def test_arming_refused_until_the_estimate_is_ready(stubs, clients, unused_udp_p
 def test_force_arm_before_ready(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     stubs(stub_args(unused_udp_port, speedup=1.0, ready_after_s=30.0))
-    client.wait("HEARTBEAT")
+    client.first_heartbeat()
     assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196) == M.MAV_RESULT_ACCEPTED
     client.wait_armed(True)

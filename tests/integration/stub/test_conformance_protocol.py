@@ -41,7 +41,7 @@ def test_signed_vehicle_refuses_unsigned_and_wrongly_signed_clients(stubs, clien
         stubs([*stub_args(port, speedup=5.0), "--signing-key", KEY_HEX])
     for client in (good, unsigned, wrong):
         client.wait_ready()
-    hb = good.wait("HEARTBEAT")
+    hb = good.first_heartbeat()
     assert hb.get_signed()  # the vehicle signs what it sends
     assert good.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     for client in (unsigned, wrong):
@@ -56,7 +56,7 @@ def test_signed_vehicle_refuses_unsigned_and_wrongly_signed_clients(stubs, clien
 def test_parameter_protocol(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     stubs(stub_args(unused_udp_port, speedup=5.0))
-    client.wait("HEARTBEAT")
+    client.first_heartbeat()
     client.mav.param_request_list_send(1, 1)
     values = {}
     while len(values) < 17:
@@ -113,7 +113,7 @@ def _square_fence(lat: float, lon: float, half_m: float) -> list[tuple]:
 def test_mission_upload_download_and_clear(stubs, clients, unused_udp_port):
     client = clients(unused_udp_port)
     stubs(stub_args(unused_udp_port, speedup=5.0))
-    client.wait("HEARTBEAT")
+    client.first_heartbeat()
     waypoints = [(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0,
                   42.0 + i * 1e-4, 12.0, 10.0 + i) for i in range(3)]
     assert _upload(client, waypoints, M.MAV_MISSION_TYPE_MISSION) == M.MAV_MISSION_ACCEPTED

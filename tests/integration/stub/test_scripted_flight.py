@@ -18,10 +18,12 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_scripted_flight_flies_a_square_and_lands(tmp_path, autopilot):
+    # 3x, not more: the script pauses its setpoints while it waits for a COMMAND_ACK, and PX4
+    # returns (AUTO.RTL) 1.3 simulated seconds after the last one (0.43 s of wall time here)
     out = tmp_path / "run"
     result = subprocess.run(
         [sys.executable, str(SCRIPT), "--out", str(out), "--autopilot", autopilot,
-         "--speedup", "6"],
+         "--speedup", "3"],
         capture_output=True, text=True, timeout=60,
     )
     assert result.returncode == 0, result.stdout + result.stderr

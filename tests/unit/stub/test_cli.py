@@ -16,16 +16,16 @@ def _core(*argv: str) -> VehicleCore:
 
 def test_boot_timing_defaults_per_autopilot():
     ardupilot = _core("--autopilot", "ardupilot", "--link", "tcpin:127.0.0.1:5760")
-    assert (ardupilot.prearm_after_s, ardupilot.ready_after_s) == (22.0, 40.0)
+    assert (ardupilot.vehicle.prearm_after_s, ardupilot.vehicle.ready_after_s) == (22.0, 40.0)
     px4 = _core("--autopilot", "px4")
-    assert (px4.prearm_after_s, px4.ready_after_s) == (5.0, 5.0)
+    assert (px4.vehicle.prearm_after_s, px4.vehicle.ready_after_s) == (5.0, 5.0)
     quick = _core("--autopilot", "ardupilot", "--ready-after-s", "2", "--prearm-after-s", "1")
-    assert (quick.prearm_after_s, quick.ready_after_s) == (1.0, 2.0)
+    assert (quick.vehicle.prearm_after_s, quick.vehicle.ready_after_s) == (1.0, 2.0)
 
 
 def test_home_altitude_is_above_mean_sea_level():
     core = _core("--home", "42.6285,13.2863,950")
-    assert core.origin.alt_m == 950.0 and core.home_point().alt_m == 950.0
+    assert core.vehicle.origin.alt_m == 950.0 and core.vehicle.home_point().alt_m == 950.0
 
 
 def test_px4_only_options_are_refused_for_ardupilot():

@@ -56,14 +56,14 @@ def run(c: VehicleCore, start_s: float, end_s: float, dt_s: float = 0.05,
 
 def test_heartbeat_custom_modes():
     px4 = core("px4")
-    hb = px4.heartbeat(0.0)
+    hb = px4.message("HEARTBEAT", 0.0)
     assert hb.autopilot == M.MAV_AUTOPILOT_PX4
     assert hb.custom_mode == px4_custom_mode(4, 3) == (4 << 16) | (3 << 24)
     assert px4_custom_mode(6) == 393216
     ap = core("ardupilot")
-    assert ap.heartbeat(0.0).custom_mode == 0  # STABILIZE
+    assert ap.message("HEARTBEAT", 0.0).custom_mode == 0  # STABILIZE
     assert command(ap, 0.1, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
-    assert ap.heartbeat(0.1).custom_mode == 4  # GUIDED
+    assert ap.message("HEARTBEAT", 0.1).custom_mode == 4  # GUIDED
 
 
 def test_px4_offboard_needs_one_setpoint_within_com_of_loss_t():
@@ -76,10 +76,10 @@ def test_px4_offboard_needs_one_setpoint_within_com_of_loss_t():
     assert command(c, 1.2, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_TEMPORARILY_REJECTED
     velocity(c, 2.0, 0, 0, -1.0)
     assert command(c, 2.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == M.MAV_RESULT_ACCEPTED
-    assert c.mode.name == "OFFBOARD"
+    assert c.vehicle.mode.name == "OFFBOARD"
     velocity(c, 2.0, 0, 0, -1.0)
     run(c, 2.0, 2.9)
-    assert c.state.down_m < -0.2  # it follows the setpoint
+    assert c.vehicle.state.down_m < -0.2  # it follows the setpoint
 
 
 def test_px4_offboard_loss_goes_to_rtl_after_about_1_3_s():
@@ -92,9 +92,9 @@ def test_px4_offboard_loss_goes_to_rtl_after_about_1_3_s():
     t = run(c, 0.0, 3.0, dt_s=0.05, each=lambda t: velocity(c, t, 0, 0, -2.0))
     last_setpoint_s = t
     t = run(c, t, last_setpoint_s + 1.2)
-    assert c.mode.name == "OFFBOARD"
+    assert c.vehicle.mode.name == "OFFBOARD"
     run(c, t, last_setpoint_s + 1.4)
-    assert c.mode.name == "AUTO.RTL"
+    assert c.vehicle.mode.name == "AUTO.RTL"
 
 
 @pytest.mark.parametrize(("action", "mode", "armed"), [
@@ -108,7 +108,7 @@ def test_px4_offboard_loss_action_is_com_obl_rc_act(action, mode, armed):
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0
     t = run(c, 0.0, 3.0, dt_s=0.05, each=lambda t: velocity(c, t, 0, 0, -2.0))
     run(c, t, t + 0.5 + 0.3 + 0.1)
-    assert (c.mode.name, c.armed) == (mode, armed)
+    assert (c.vehicle.mode.name, c.vehicle.armed) == (mode, armed)
 
 
 def test_px4_accepts_any_mode_while_disarmed_and_checks_at_arming():
@@ -116,7 +116,7 @@ def test_px4_accepts_any_mode_while_disarmed_and_checks_at_arming():
     the offboard signal (modeCheck.cpp "No offboard signal")."""
     c = VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), ready_after_s=5.0), now_s=0.0)
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 6) == 0  # no estimate, no setpoint
-    assert c.mode.name == "OFFBOARD"
+    assert c.vehicle.mode.name == "OFFBOARD"
     assert command(c, 6.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == (
         M.MAV_RESULT_TEMPORARILY_REJECTED)
     velocity(c, 6.0, 0, 0, 0)
@@ -126,17 +126,17 @@ def test_px4_accepts_any_mode_while_disarmed_and_checks_at_arming():
 def test_px4_set_mode_decoding_follows_commander():
     c = core("px4")
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 42) == 0  # unknown main mode: no change
-    assert c.mode.name == "AUTO.LOITER"
+    assert c.vehicle.mode.name == "AUTO.LOITER"
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4, 9) == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4, 0) == (
         M.MAV_RESULT_TEMPORARILY_REJECTED)  # AUTO alone is AUTO.MISSION: not modelled
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
                    | M.MAV_MODE_FLAG_GUIDED_ENABLED) == 0
-    assert c.mode.name == "POSCTL"
+    assert c.vehicle.mode.name == "POSCTL"
     replies = c.handle(wire(M.MAVLink_set_mode_message(1, 1, 6 << 16)), 0.1)
     (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
     assert (ack.command, ack.result) == (M.MAV_CMD_DO_SET_MODE, 0)  # PX4 acks SET_MODE as 176
-    assert c.mode.name == "OFFBOARD"
+    assert c.vehicle.mode.name == "OFFBOARD"
 
 
 def test_px4_double_set_mode_ack_of_the_measured_build():
@@ -155,13 +155,13 @@ def test_ardupilot_guided_timeout_is_a_parameter():
     assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == 0
     t = run(c, 0.0, 6.0)
-    assert c.state.down_m == pytest.approx(-5.0, abs=0.3)
+    assert c.vehicle.state.down_m == pytest.approx(-5.0, abs=0.3)
     velocity(c, t, 2.0, 0.0, 0.0)
     t = run(c, t, t + 1.4)
-    assert c.state.vn_m_s == pytest.approx(2.0, abs=0.05)
+    assert c.vehicle.state.vn_m_s == pytest.approx(2.0, abs=0.05)
     t = run(c, t, t + 2.0)
-    assert abs(c.state.vn_m_s) < 0.05
-    assert c.mode.name == "GUIDED"
+    assert abs(c.vehicle.state.vn_m_s) < 0.05
+    assert c.vehicle.mode.name == "GUIDED"
 
 
 def test_a_retried_command_is_executed_again():
@@ -172,9 +172,9 @@ def test_a_retried_command_is_executed_again():
     assert c.counters.commands_executed == 2
     # a retry re-executes even when the vehicle moved on in between: the retried mode wins
     assert command(c, 0.6, M.MAV_CMD_DO_SET_MODE, 1, 4, 3) == 0
-    assert c.mode.name == "AUTO.LOITER"
+    assert c.vehicle.mode.name == "AUTO.LOITER"
     assert command(c, 0.7, M.MAV_CMD_DO_SET_MODE, 1, 3, confirmation=2) == 0
-    assert c.mode.name == "POSCTL"
+    assert c.vehicle.mode.name == "POSCTL"
     assert c.counters.commands_executed == 4
 
 
@@ -197,13 +197,13 @@ def test_message_for_another_system_is_dropped_and_counted():
     msg = wire(M.MAVLink_command_long_message(9, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
                                               0, 0, 0, 0))
     assert c.handle(msg, 0.0) == []
-    assert c.counters.wrong_target == 1 and not c.armed
+    assert c.counters.wrong_target == 1 and not c.vehicle.armed
 
 
 def test_gps_noise_is_off_by_default_and_seeded_when_on():
     quiet = core("px4")
     run(quiet, 0.0, 2.0)
-    assert quiet.reported_position_ned_m() == quiet.state.position_ned_m
+    assert quiet.vehicle.reported_position_ned_m() == quiet.vehicle.state.position_ned_m
 
     def noisy_run(seed: int) -> list[tuple[float, float, float]]:
         c = VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), ready_after_s=0.0,
@@ -211,7 +211,7 @@ def test_gps_noise_is_off_by_default_and_seeded_when_on():
         out = []
         for i in range(1, 200):
             c.step(i * 0.05)
-            out.append(c.reported_position_ned_m())
+            out.append(c.vehicle.reported_position_ned_m())
         return out
 
     a, b = noisy_run(3), noisy_run(3)
@@ -242,37 +242,39 @@ def test_heights_above_sea_level_and_above_home(autopilot):
         assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
         assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
     run(c, 0.0, 15.0)
-    height = -c.state.down_m
+    height = -c.vehicle.state.down_m
     assert height == pytest.approx(20.0, abs=0.35)
-    gpi = c.global_position_int(15.0)
+    gpi = c.message("GLOBAL_POSITION_INT", 15.0)
     assert gpi.alt == pytest.approx((950.0 + height) * 1000, abs=2)
     assert gpi.relative_alt == pytest.approx(height * 1000, abs=2)
-    assert c.home_position(15.0).altitude == 950_000
-    origin = c.gps_global_origin(15.0)
+    assert c.message("HOME_POSITION", 15.0).altitude == 950_000
+    origin = c.message("GPS_GLOBAL_ORIGIN", 15.0)
     assert (origin.latitude, origin.longitude, origin.altitude) == (426285000, 132863000, 950_000)
-    assert c.local_position_ned(15.0).z == pytest.approx(-height, abs=1e-3)
+    assert c.message("LOCAL_POSITION_NED", 15.0).z == pytest.approx(-height, abs=1e-3)
 
 
 def test_altitude_has_no_curvature_term_far_from_the_origin():
     """The autopilots' altitude is the origin's minus the EKF's down: flat, even 10 km away."""
     c = _site_core("px4")
-    c.kin.state = replace(c.kin.state, north_m=10_000.0, east_m=-3_000.0, down_m=-20.0,
-                          on_ground=False)
-    gpi = c.global_position_int(1.0)
+    kin = c.vehicle.kin
+    kin.state = replace(kin.state, north_m=10_000.0, east_m=-3_000.0, down_m=-20.0,
+                        on_ground=False)
+    gpi = c.message("GLOBAL_POSITION_INT", 1.0)
     assert gpi.alt == 970_000 and gpi.relative_alt == 20_000
     assert gpi.lat > 426285000 + 800_000  # about 0.09 degrees north
 
 
 def test_home_moves_to_where_the_vehicle_arms_the_origin_does_not():
     c = _site_core("ardupilot")
-    c.kin.state = replace(c.kin.state, north_m=120.0, east_m=40.0)  # landed elsewhere
+    kin = c.vehicle.kin
+    kin.state = replace(kin.state, north_m=120.0, east_m=40.0)  # landed elsewhere
     assert command(c, 1.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
     assert command(c, 1.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
-    home = c.home_position(1.0)
+    home = c.message("HOME_POSITION", 1.0)
     assert (home.x, home.y, home.z) == (120.0, 40.0, 0.0)
     assert home.latitude > 426285000 and home.altitude == 950_000
-    assert c.gps_global_origin(1.0).latitude == 426285000
-    assert c.local_position_ned(1.0).x == pytest.approx(120.0)
+    assert c.message("GPS_GLOBAL_ORIGIN", 1.0).latitude == 426285000
+    assert c.message("LOCAL_POSITION_NED", 1.0).x == pytest.approx(120.0)
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
@@ -294,7 +296,7 @@ def test_origin_and_home_are_announced_when_set(autopilot):
 
 
 def _prearm_bit(c: VehicleCore, now_s: float) -> bool:
-    return bool(c.sys_status(now_s).onboard_control_sensors_health
+    return bool(c.message("SYS_STATUS", now_s).onboard_control_sensors_health
                 & M.MAV_SYS_STATUS_PREARM_CHECK)
 
 
@@ -305,7 +307,7 @@ def test_ardupilot_boot_timing_defaults_are_the_measured_ones():
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0  # disarmed: GUIDED accepted
     assert not _prearm_bit(c, 21.0)
     assert command(c, 21.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
-    assert _prearm_bit(c, 23.0) and not c.ready(23.0)
+    assert _prearm_bit(c, 23.0) and not c.vehicle.ready(23.0)
     assert command(c, 23.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_FAILED
     # forcing (2989) skips the pre-arm checks, not the mandatory position check of GUIDED
     assert command(c, 23.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989) == M.MAV_RESULT_FAILED
@@ -320,7 +322,7 @@ def test_ardupilot_boot_timing_defaults_are_the_measured_ones():
 def test_boot_timing_is_configurable():
     c = VehicleCore(StubConfig(home=SITE, autopilot="ardupilot", ready_after_s=3.0,
                                prearm_after_s=1.0), now_s=0.0)
-    assert not _prearm_bit(c, 0.5) and _prearm_bit(c, 1.0) and c.ready(3.0)
+    assert not _prearm_bit(c, 0.5) and _prearm_bit(c, 1.0) and c.vehicle.ready(3.0)
     px4 = VehicleCore(StubConfig(home=SITE), now_s=0.0)
     assert not _prearm_bit(px4, 4.9) and _prearm_bit(px4, 5.0)
 
@@ -332,11 +334,12 @@ def test_ardupilot_velocity_target_during_takeoff_ends_it_and_is_followed():
     assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
     t = run(c, 0.0, 3.0)
-    climbed = -c.state.down_m
+    climbed = -c.vehicle.state.down_m
     assert 3.0 < climbed < 15.0
     t = run(c, t, t + 3.0, each=lambda t: velocity(c, t, 2.0, 0.0, 0.0))
-    assert c.state.vn_m_s == pytest.approx(2.0, abs=0.05)
-    assert abs(c.state.vd_m_s) < 0.05 and -c.state.down_m < climbed + 2.0  # no more climb
+    assert c.vehicle.state.vn_m_s == pytest.approx(2.0, abs=0.05)
+    s = c.vehicle.state
+    assert abs(s.vd_m_s) < 0.05 and -s.down_m < climbed + 2.0  # no more climb
 
 
 def test_ardupilot_target_while_landed_keeps_it_on_the_ground():
@@ -344,7 +347,7 @@ def test_ardupilot_target_while_landed_keeps_it_on_the_ground():
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
     assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     run(c, 0.0, 2.0, each=lambda t: velocity(c, t, 0.0, 0.0, -2.0))
-    assert c.state.on_ground and c.counters.setpoints_ignored > 0
+    assert c.vehicle.state.on_ground and c.counters.setpoints_ignored > 0
 
 
 @pytest.mark.parametrize(("autopilot", "mode"), [("ardupilot", 4), ("px4", 3)])
@@ -354,9 +357,9 @@ def test_disarms_itself_about_10_s_after_arming_without_a_takeoff(autopilot, mod
     assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, mode) == 0
     assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     t = run(c, 0.0, 9.8)
-    assert c.armed
+    assert c.vehicle.armed
     run(c, t, 10.2)
-    assert not c.armed
+    assert not c.vehicle.armed
 
 
 def test_ardupilot_after_guid_timeout_brakes_and_keeps_its_position_in_wind():
@@ -371,7 +374,7 @@ def test_ardupilot_after_guid_timeout_brakes_and_keeps_its_position_in_wind():
     t = run(c, 0.0, 10.0)
     velocity(c, t, 3.0, 0.0, 0.0)
     t = run(c, t, t + 5.0)  # 3 s of target, then the stop
-    stopped = (c.state.north_m, c.state.east_m)
+    stopped = (c.vehicle.state.north_m, c.vehicle.state.east_m)
     run(c, t, t + 30.0)
-    assert math.dist(stopped, (c.state.north_m, c.state.east_m)) < 4.0
-    assert c.mode.name == "GUIDED"
+    assert math.dist(stopped, (c.vehicle.state.north_m, c.vehicle.state.east_m)) < 4.0
+    assert c.vehicle.mode.name == "GUIDED"
