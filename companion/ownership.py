@@ -133,7 +133,8 @@ def step(
         next_request_s=inputs.t_s + config.retake_spacing_s,
     )
     what = "resume: taking control" if inputs.resume else f"taking control ({state.holder.value})"
-    return state, OwnershipOutput(state.holder, False, request_take_control=True, event=what)
+    event = what if event is None else f"{event}; {what}"
+    return state, OwnershipOutput(state.holder, False, request_take_control=True, event=event)
 
 
 def took_control(state: OwnershipState, ok: bool) -> OwnershipState:
