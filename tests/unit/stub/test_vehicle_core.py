@@ -378,3 +378,26 @@ def test_ardupilot_after_guid_timeout_brakes_and_keeps_its_position_in_wind():
     run(c, t, t + 30.0)
     assert math.dist(stopped, (c.vehicle.state.north_m, c.vehicle.state.east_m)) < 4.0
     assert c.vehicle.mode.name == "GUIDED"
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_two_vehicles_launched_15_m_apart_in_elevation(autopilot):
+    """Each flies 20 m above its own home: alt differs by the 15 m, relative_alt does not."""
+    cores = [VehicleCore(StubConfig(home=GeoPoint(42.6285, 13.2863 + 0.001 * i, 950.0 + 15.0 * i),
+                                    autopilot=autopilot, ready_after_s=0.0), now_s=0.0)
+             for i in range(2)]
+    for c in cores:
+        if autopilot == "px4":
+            assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+            home_alt_m = c.message("HOME_POSITION", 0.0).altitude / 1000.0
+            assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0,
+                           home_alt_m + 20.0) == 0
+        else:
+            assert command(c, 0.0, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+            assert command(c, 0.0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+            assert command(c, 0.0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
+        run(c, 0.0, 15.0)
+    low, high = (c.message("GLOBAL_POSITION_INT", 15.0) for c in cores)
+    assert low.relative_alt == pytest.approx(20_000, abs=350)
+    assert high.relative_alt == pytest.approx(low.relative_alt, abs=50)
+    assert high.alt - low.alt == pytest.approx(15_000, abs=50)
