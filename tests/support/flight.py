@@ -18,32 +18,17 @@ import contextlib
 import json
 import socket
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 from groundstation.processes import ProcessGroup, free_port
 from swarmcore.geodesy import LocalTangentPlane
 from swarmcore.plan import load_plan
+from tests.support.waits import wait_until
 
-
-def wait_until(what: str, condition: Callable[[], bool], timeout_s: float = 90.0,
-               alive: Callable[[], str | None] = lambda: None) -> None:
-    """Poll `condition` until it holds (fail after `timeout_s`, or as soon as `alive()` names a
-    process that died)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        dead = alive()
-        if dead is not None:
-            pytest.fail(f"{dead} exited while waiting for {what}")
-        time.sleep(0.2)
-    pytest.fail(f"timed out waiting for {what}")
+__all__ = ["Drone", "Swarm", "read_jsonl", "wait_until"]
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:

@@ -17,6 +17,7 @@ from swarmcore.clock import ScaledClock
 from swarmcore.wire import Channel, DroneState, DroneStatus, Keys, Phase, WireDecoder
 from tests.support.flight import Drone, Swarm
 from tests.support.plans import make_plan
+from tests.support.waits import wait_until_async
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
 
@@ -48,13 +49,16 @@ async def test_link_cut_the_last_pose_stops_within_a_second(
 
             task = asyncio.create_task(collect())
             try:
-                await _until(lambda: any(isinstance(m, DroneState) and m.phase is Phase.PATROL
-                                         for _, m in received), 120.0)
+                await wait_until_async("drone 1's state in patrol",
+                                       lambda: any(isinstance(m, DroneState)
+                                                   and m.phase is Phase.PATROL
+                                                   for _, m in received), 120.0)
                 assert 1 in teammate.peers()
                 swarm.group.children["stub1"].process.send_signal(signal.SIGSTOP)
                 cut_s = time.monotonic()
-                await _until(lambda: any(isinstance(m, DroneStatus) and t > cut_s
-                                         for t, m in received), 15.0)
+                await wait_until_async("a pose-less status after the cut",
+                                       lambda: any(isinstance(m, DroneStatus) and t > cut_s
+                                                   for t, m in received), 15.0)
                 await asyncio.sleep(2.0)  # and nothing with a pose comes after it
             finally:
                 swarm.group.children["stub1"].process.send_signal(signal.SIGCONT)
@@ -69,12 +73,3 @@ async def test_link_cut_the_last_pose_stops_within_a_second(
         assert any(e.kind is PeerEventKind.NO_POSE for e in teammate.drain_peer_events())
     finally:
         swarm.group.stop_all()
-
-
-async def _until(condition: object, timeout_s: float) -> None:
-    assert callable(condition)
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s} s")
-        await asyncio.sleep(0.05)

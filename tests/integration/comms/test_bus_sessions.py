@@ -9,6 +9,7 @@ from collections.abc import Callable
 import pytest
 
 from swarmcore.bus import Bus, BusConfig, BusError, QueueMode
+from tests.support.waits import wait_until_async
 
 pytestmark = pytest.mark.integration
 
@@ -18,10 +19,7 @@ def ep(port: int) -> str:
 
 
 async def _connected(a: Bus, b: Bus) -> None:
-    deadline = time.monotonic() + 10.0
-    while not (a.peers() and b.peers()):
-        assert time.monotonic() < deadline, "sessions did not connect"
-        await asyncio.sleep(0.02)
+    await wait_until_async("the sessions to connect", lambda: bool(a.peers() and b.peers()), 10.0)
 
 
 async def test_default_config_opens_a_loopback_session() -> None:
@@ -62,10 +60,7 @@ async def test_fifo_keeps_order_latest_keeps_the_newest_per_key(
         for i in range(50):
             tx.put("t/latest/a", f"a{i}".encode())
             tx.put("t/latest/b", f"b{i}".encode())
-        deadline = time.monotonic() + 5.0
-        while latest.received < 100:
-            assert time.monotonic() < deadline
-            await asyncio.sleep(0.01)
+        await wait_until_async("100 samples on t/latest/*", lambda: latest.received >= 100, 5.0)
         values = {s.key: s.payload for s in iter(latest.get_nowait, None)}
         assert values == {"t/latest/a": b"a49", "t/latest/b": b"b49"}
 

@@ -30,6 +30,7 @@ from swarmcore.wire import (
     encode,
     make_target_id,
 )
+from tests.support.waits import wait_until_async
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[3]
@@ -39,14 +40,6 @@ KEYS = Keys(MISSION)
 
 def ep(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
-
-
-async def wait_until(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        await asyncio.sleep(0.02)
 
 
 class PeerProcess:
@@ -159,9 +152,9 @@ async def test_two_peers_see_each_other_and_exchange_alerts(
 ) -> None:
     port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
     async with local_drone(ep(port_1)) as me, peer_process(2, ep(port_2), ep(port_1)) as peer:
-        await wait_until(lambda: 2 in me.peers(), 10.0, "drone 2's state")
+        await wait_until_async("drone 2's state", lambda: 2 in me.peers(), 10.0)
         first_seq = me.peers()[2].seq
-        await wait_until(lambda: me.peers()[2].seq > first_seq + 5, 5.0, "a stream of states")
+        await wait_until_async("a stream of states", lambda: me.peers()[2].seq > first_seq + 5, 5.0)
         assert 2 in me.alive_peers
         assert me.peers()[2].x_m == 20.0 and me.peers()[2].phase is Phase.PATROL
         report = await peer.report()
@@ -171,7 +164,9 @@ async def test_two_peers_see_each_other_and_exchange_alerts(
         # an alert from the other process reaches this one ...
         await peer.send("alert")
         received: list[TargetAlert] = []
-        await wait_until(lambda: bool(received.extend(me.drain_alerts()) or received), 5.0, "alert")
+        await wait_until_async(
+            "alert", lambda: bool(received.extend(me.drain_alerts()) or received), 5.0
+        )
         assert received[0].kind is AlertKind.CONFIRMED and received[0].detector == 2
         assert received[0].target_id == make_target_id(2, 1)
         # ... and one from this process reaches the other
@@ -200,11 +195,13 @@ async def test_killed_peer_is_seen_vanishing_through_liveliness(
         local_drone(ep(port_1), stale_after_s=5.0) as me,
         peer_process(2, ep(port_2), ep(port_1)) as peer,
     ):
-        await wait_until(lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0, "drone 2")
+        await wait_until_async("drone 2", lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0)
         me.drain_peer_events()
         peer.proc.kill()  # SIGKILL: no goodbye from its session
         killed_at = time.monotonic()
-        await wait_until(lambda: 2 not in me.alive_peers, 5.0, "liveliness to report drone 2 gone")
+        await wait_until_async(
+            "liveliness to report drone 2 gone", lambda: 2 not in me.alive_peers, 5.0
+        )
         noticed_after_s = time.monotonic() - killed_at
         events = me.drain_peer_events()
         vanished = [e for e in events if e.kind is PeerEventKind.VANISHED]
@@ -224,15 +221,15 @@ async def test_frozen_peer_goes_stale_then_vanishes_after_its_lease(
         local_drone(ep(port_1), stale_after_s=0.5) as me,
         peer_process(2, ep(port_2), ep(port_1), lease_ms=2000) as peer,
     ):
-        await wait_until(lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0, "drone 2")
+        await wait_until_async("drone 2", lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0)
         me.drain_peer_events()
         os.kill(peer.proc.pid, signal.SIGSTOP)  # frozen: its link stays open, it says nothing
         try:
             frozen_at = time.monotonic()
-            await wait_until(lambda: 2 not in me.peers(), 5.0, "drone 2's state to go stale")
+            await wait_until_async("drone 2's state to go stale", lambda: 2 not in me.peers(), 5.0)
             stale_after_s = time.monotonic() - frozen_at
             assert 2 in me.alive_peers  # its session still holds the token ...
-            await wait_until(lambda: 2 not in me.alive_peers, 10.0, "the lease to expire")
+            await wait_until_async("the lease to expire", lambda: 2 not in me.alive_peers, 10.0)
             vanished_after_s = time.monotonic() - frozen_at
         finally:
             os.kill(peer.proc.pid, signal.SIGCONT)
@@ -252,7 +249,7 @@ async def test_malformed_burst_is_dropped_and_counted_while_valid_traffic_flows(
         peer_process(2, ep(port_2), ep(port_1)) as peer,
         Bus.open(BusConfig(listen=[ep(port_3)], connect=[ep(port_1), ep(port_2)])) as attacker,
     ):
-        await wait_until(lambda: 2 in me.peers(), 10.0, "drone 2's state")
+        await wait_until_async("drone 2's state", lambda: 2 in me.peers(), 10.0)
         seq_before = me.peers()[2].seq
         valid = json.loads(encode(me.peers()[2]))
         burst: list[tuple[str, bytes, DropReason]] = []
@@ -293,7 +290,7 @@ async def test_malformed_burst_is_dropped_and_counted_while_valid_traffic_flows(
                 )
             )
         # wait until the attacker is connected to both drones so the burst is not lost
-        await wait_until(lambda: len(attacker.peers()) >= 2, 10.0, "the attacker to connect")
+        await wait_until_async("the attacker to connect", lambda: len(attacker.peers()) >= 2, 10.0)
         for key, payload, _ in burst:
             attacker.put(key, payload)
         expected = {
@@ -301,8 +298,8 @@ async def test_malformed_burst_is_dropped_and_counted_while_valid_traffic_flows(
         }
         expected = {k: v for k, v in expected.items() if v}
         # every sample is decoded as it arrives (before any queue), so every one is counted
-        await wait_until(lambda: dict(me.drops) == expected, 10.0, "the whole burst counted")
-        await wait_until(lambda: me.peers()[2].seq > seq_before + 20, 10.0, "valid states")
+        await wait_until_async("the whole burst counted", lambda: dict(me.drops) == expected, 10.0)
+        await wait_until_async("valid states", lambda: me.peers()[2].seq > seq_before + 20, 10.0)
         assert 7 not in me.peers() and 3 not in me.peers()
         assert me.peers()[2].x_m == 20.0  # the spoofed copies never replaced drone 2's state
         assert not me.drain_alerts()

@@ -19,7 +19,8 @@ from groundstation.distribute import Delivery, DeliveryStatus, distribute
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.plan import Plan, drone_digest, load_plan, save_plan
 from swarmcore.wire import Channel, Keys, PlanAck, PlanOffer, WireDecoder, encode
-from tests.integration.distribution.helpers import ROOT, Companion, ep, wait_until
+from tests.integration.distribution.helpers import ROOT, Companion, ep
+from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
 
 pytestmark = pytest.mark.integration
@@ -65,9 +66,9 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
     # each drone kept the plan it acknowledged, and its agent flies exactly that plan
     for companion in companions:
         assert load_plan(companion.cache) == plan
-        await wait_until(lambda c=companion: (c.log_dir / f"drone{c.sysid}.jsonl").exists()
-                         and bool((c.log_dir / f"drone{c.sysid}.jsonl").read_text()), 15,
-                         "the agent's flight log")
+        await wait_until_async("the agent's flight log",
+                               lambda c=companion: (c.log_dir / f"drone{c.sysid}.jsonl").exists()
+                               and bool((c.log_dir / f"drone{c.sysid}.jsonl").read_text()), 15)
         record = start_record(companion)
         assert record["kind"] == "start"
         assert record["digest"] == drone_digest(plan, companion.sysid)
@@ -125,17 +126,17 @@ async def test_late_joiner_and_restarted_drone_get_their_plan(
         first = await Companion.start(1, tmp_path, listen=unused_tcp_port_factory(),
                                       udp=unused_udp_port_factory(), connect=[gs_port])
         companions.append(first)
-        await wait_until(lambda: (1, DeliveryStatus.ACCEPTED) in events, 20, "drone 1's ack")
+        await wait_until_async("drone 1's ack", lambda: (1, DeliveryStatus.ACCEPTED) in events, 20)
         # its agent is up (its token), then it is killed and starts again: the plan again
-        await wait_until(lambda: drain_tokens() and 1 in alive, 15, "drone 1's agent token")
+        await wait_until_async("drone 1's agent token", lambda: drain_tokens() and 1 in alive, 15)
         assert await first.stop(signal.SIGKILL) == -signal.SIGKILL
         events.clear()
         again = await Companion.start(1, tmp_path, listen=unused_tcp_port_factory(),
                                       udp=unused_udp_port_factory(), connect=[gs_port],
                                       tag="-restarted")
         companions.append(again)
-        await wait_until(lambda: (1, DeliveryStatus.ACCEPTED) in events, 20,
-                         "the restarted drone 1's ack")
+        await wait_until_async("the restarted drone 1's ack",
+                               lambda: (1, DeliveryStatus.ACCEPTED) in events, 20)
         assert not job.done()  # still waiting for drone 2
         late = await Companion.start(2, tmp_path, listen=unused_tcp_port_factory(),
                                      udp=unused_udp_port_factory(), connect=[gs_port])
@@ -213,7 +214,7 @@ async def test_no_offer_in_time_is_a_clear_error_and_a_cached_plan_is_reused(
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE, env=env, cwd=ROOT)
     log = tmp_path / "drone1.jsonl"
     try:
-        await wait_until(lambda: log.exists() and bool(log.read_text()), 20, "the flight log")
+        await wait_until_async("the flight log", lambda: log.exists() and bool(log.read_text()), 20)
     finally:
         proc.send_signal(signal.SIGTERM)
         _, err = await asyncio.wait_for(proc.communicate(), 20)

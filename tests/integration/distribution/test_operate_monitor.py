@@ -20,7 +20,8 @@ from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
 from swarmcore.plan import save_plan
 from swarmcore.wire import CommandKind, DroneState, Keys, MissionCommand, MissionStart, Phase
-from tests.integration.distribution.helpers import ROOT, ep, wait_until
+from tests.integration.distribution.helpers import ROOT, ep
+from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
 
 pytestmark = pytest.mark.integration
@@ -81,7 +82,7 @@ async def test_start_from_the_cli_reaches_a_drone_with_one_start_time(
             "--repeat", "4", "--interval", "0.1")
         assert rc == 0, err
         assert "drones seen: [1]" in out
-        await wait_until(collector(comms, received), 5, "the start command")
+        await wait_until_async("the start command", collector(comms, received), 5)
         await asyncio.sleep(0.3)  # let the remaining repeats in (they are counted, not needed)
         collector(comms, received)()
     starts = [c for c in received if isinstance(c, MissionStart)]
@@ -100,7 +101,7 @@ async def test_abort_to_one_drone_and_return_to_all_reach_their_drones(
                                     drones=[2], expect=[2], repeat=3, interval_s=0.05)
         assert 2 in report.seen and report.puts == 3
         got: list[MissionStart | MissionCommand] = []
-        await wait_until(collector(two, got), 5, "the abort on drone 2's key")
+        await wait_until_async("the abort on drone 2's key", collector(two, got), 5)
         assert {(c.kind, c.reason) for c in got if isinstance(c, MissionCommand)} == {
             (CommandKind.ABORT, "test")}
         await send_command(bus, KEYS, command_message(CommandKind.RETURN), expect=[1, 2],
@@ -109,7 +110,7 @@ async def test_abort_to_one_drone_and_return_to_all_reach_their_drones(
         seconds: list[MissionStart | MissionCommand] = []
 
         got_one, got_two = collector(one, firsts), collector(two, seconds)
-        await wait_until(lambda: got_one() & got_two(), 5, "the return on the broadcast key")
+        await wait_until_async("the return on the broadcast key", lambda: got_one() & got_two(), 5)
         assert not [c for c in firsts if isinstance(c, MissionCommand)
                     and c.kind is CommandKind.ABORT]  # drone 1 never got drone 2's abort
     for commands in (firsts, seconds):
@@ -125,7 +126,7 @@ async def test_return_from_the_cli_says_which_planned_drones_were_not_seen(
     async with drone(1, port) as comms:
         rc, out, err = await groundstation(
             "return", str(tmp_path), "--connect", ep(port), "--wait", "1.5", "--repeat", "2")
-        await wait_until(lambda: bool(comms.drain_commands()), 5, "the return command")
+        await wait_until_async("the return command", lambda: bool(comms.drain_commands()), 5)
     assert rc == 1
     assert "drones seen: [1]" in out
     assert err.strip() == "return: not seen on the bus: [2] (sent anyway)"
@@ -157,10 +158,11 @@ async def test_monitor_once_shows_two_drones_then_one_vanishing(
             bus, KEYS, duration_s=None, interval_s=0.1, view=view,
             on_frame=lambda v, now: frames.append(render(v, now, MISSION))))
         async with drone(2, ports[1]):
-            await wait_until(lambda: {1, 2} <= {s for s, d in view.drones.items()
-                                                if d.link(time.monotonic(), 2.0) == "ok"},
-                             10, "both drones ok")
-        await wait_until(lambda: view.drones[2].alive is False, 5, "drone 2 gone")
+            await wait_until_async("both drones ok",
+                                   lambda: {1, 2} <= {s for s, d in view.drones.items()
+                                                      if d.link(time.monotonic(), 2.0) == "ok"},
+                                   10)
+        await wait_until_async("drone 2 gone", lambda: view.drones[2].alive is False, 5)
         vanished_after_s = time.monotonic() - t0
         await asyncio.sleep(0.25)
         watcher.cancel()
