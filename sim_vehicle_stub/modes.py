@@ -82,6 +82,7 @@ def set_armed(v: Vehicle, armed: bool, now_s: float) -> None:
         # on arming; ArduCopter AP_Arming_Copter::arm: set_home_to_current_location)
         v.home_ned = v.state.position_ned_m
         v.home_changed = True
+        v.home_set_s = now_s
     else:
         v.setpoint = None
         v.guided_takeoff_down_m = None

@@ -107,6 +107,7 @@ class Vehicle:
         # Home, in that frame: the boot point, then wherever the vehicle is when it arms.
         self.home_ned: Vec3 = (0.0, 0.0, 0.0)
         self.home_changed = False  # set when home moved; the core announces it
+        self.home_set_s = now_s + self.ready_after_s  # when home was set (HOME_POSITION time)
         wind = (
             WindModel(config.wind_speed_m_s, config.wind_seed)
             if config.wind_speed_m_s > 0.0 else None

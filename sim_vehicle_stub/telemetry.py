@@ -259,7 +259,7 @@ def home_position(v: Vehicle, now_s: float) -> MAVLinkMessage:
     n, e, d = v.home_ned
     return _M.MAVLink_home_position_message(
         round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000),
-        n, e, d, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int((now_s - v.boot_s) * 1e6),
+        n, e, d, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int((v.home_set_s - v.boot_s) * 1e6),
     )
 
 
