@@ -33,8 +33,10 @@ def cmd_arm(v: Vehicle, p: tuple[float, ...], now_s: float,
                 extra.append(statustext(prearm_reason(v), _M.MAV_SEVERITY_CRITICAL))
                 return v.personality.arm_refused_result
             if not v.mode.armable:
-                extra.append(statustext(f"Arming denied in {v.mode.name}",
-                                        _M.MAV_SEVERITY_CRITICAL))
+                # PX4 modeCheck.cpp checkArmingRequirement; AP_Arming_Copter::arm_checks
+                text = ("Arming denied: Mode not suitable for arming" if pers.name == "px4"
+                        else f"Arm: {v.mode.name} mode not armable")
+                extra.append(statustext(text, _M.MAV_SEVERITY_CRITICAL))
                 return v.personality.arm_refused_result
             if (v.personality.name == "px4" and v.mode.name == "OFFBOARD"
                     and not v.offboard_available(now_s)):
