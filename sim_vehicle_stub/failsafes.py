@@ -29,6 +29,7 @@ PX4_OFFBOARD_LOSS_MODES: dict[int, str | None] = {
 
 
 def mode_timeouts(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
+    """PX4 offboard loss and ArduPilot GUID_TIMEOUT, armed in OFFBOARD/GUIDED."""
     if v.mode.behaviour is not Behaviour.EXTERNAL or not v.armed:
         return []
     sp = v.setpoint
@@ -64,6 +65,8 @@ def px4_offboard_loss(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
 
 
 def battery_failsafe(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
+    """Once per arming, in flight: PX4 BAT_CRIT_THR -> RTL (COM_LOW_BAT_ACT != 0),
+    ArduPilot BATT_LOW_MAH -> BATT_FS_LOW_ACT."""
     if v.low_battery_latched or not v.armed or v.state.on_ground:
         return []
     if v.personality.name == "px4":
@@ -91,6 +94,7 @@ def battery_failsafe(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
 
 
 def fence_check(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
+    """An enforced fence left: the fence action once per excursion."""
     if not v.fence_enabled() or not v.armed or v.state.on_ground:
         v.fence_breached = False
         return []
@@ -115,6 +119,8 @@ def fence_check(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
 
 
 def auto_disarm(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
+    """Disarm on the ground after COM_DISARM_PRFLT/COM_DISARM_LAND (PX4) or DISARM_DELAY
+    (ArduPilot; 1 s after a LAND/RTL touchdown)."""
     if not v.armed:
         return []
     s = v.state

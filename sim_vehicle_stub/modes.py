@@ -20,6 +20,7 @@ FORCE_DISARM_MAGIC = 21196  # COMPONENT_ARM_DISARM param2 that disarms in the ai
 
 def cmd_arm(v: Vehicle, p: tuple[float, ...], now_s: float,
             extra: list[MAVLinkMessage]) -> Refusal:
+    """COMPONENT_ARM_DISARM: the arming checks of the personality (docs/stub.md, "Readiness")."""
     arm = p[0]
     magic = round(p[1]) if math.isfinite(p[1]) else 0
     pers = v.personality
@@ -66,12 +67,14 @@ def cmd_arm(v: Vehicle, p: tuple[float, ...], now_s: float,
 
 
 def prearm_reason(v: Vehicle) -> str:
+    """The STATUSTEXT of a refused arming before the pre-arm checks pass."""
     if v.personality.name == "px4":
         return "Preflight Fail: no valid position estimate"
     return "PreArm: EKF3 waiting for GPS config data"
 
 
 def set_armed(v: Vehicle, armed: bool, now_s: float) -> None:
+    """Arm or disarm; arming resets home to the current position."""
     v.armed = armed
     v.armed_s = now_s
     v.flown_since_arm = False
@@ -93,6 +96,7 @@ def set_armed(v: Vehicle, armed: bool, now_s: float) -> None:
 
 def cmd_set_mode(v: Vehicle, base: float, custom_main: float, custom_sub: float, now_s: float,
                  extra: list[MAVLinkMessage]) -> Refusal:
+    """DO_SET_MODE (and SET_MODE on ArduPilot): p1 base mode, p2/p3 the custom mode."""
     if not finite(base, custom_main, custom_sub):
         return Refusal.DENIED
     if v.personality.name == "px4":
@@ -175,6 +179,7 @@ def switch_mode(v: Vehicle, mode: FlightMode, now_s: float,
 
 
 def enter_mode(v: Vehicle, mode: FlightMode, now_s: float, reason: str) -> None:
+    """Switch to `mode` and set up what it flies (hold point, RTL, land, take-off)."""
     s = v.state
     previous = v.mode
     v.mode = mode
@@ -202,6 +207,8 @@ def enter_mode(v: Vehicle, mode: FlightMode, now_s: float, reason: str) -> None:
 
 def cmd_takeoff(v: Vehicle, alt_param: float, now_s: float,
                 extra: list[MAVLinkMessage]) -> Refusal:
+    """NAV_TAKEOFF: PX4 switches to AUTO.TAKEOFF (p7 above mean sea level); ArduCopter takes
+    off in GUIDED, armed and landed, to p7 m above home."""
     pers = v.personality
     if pers.name == "px4":
         # Commander: NAV_TAKEOFF is a switch to AUTO.TAKEOFF, so it follows the mode rules

@@ -35,6 +35,8 @@ _YAW_RATE_BIT = 2048
 
 
 def on_position_target(v: Vehicle, msg: MAVLinkMessage, now_s: float) -> list[MAVLinkMessage]:
+    """SET_POSITION_TARGET_LOCAL_NED: refused (counted), ignored (not in OFFBOARD/GUIDED,
+    disarmed, landed on ArduPilot) or taken as the target; never answered."""
     parsed = parse_setpoint(v, msg)
     if isinstance(parsed, str):
         v.counters.setpoints_refused += 1
@@ -60,6 +62,8 @@ def on_position_target(v: Vehicle, msg: MAVLinkMessage, now_s: float) -> list[MA
 
 
 def parse_setpoint(v: Vehicle, msg: MAVLinkMessage) -> tuple[MotionCommand, bool] | str:
+    """The motion command a setpoint asks for and whether it is a velocity target, or why
+    it is refused (frames, masks and limits in docs/stub.md)."""
     frame = int(msg.coordinate_frame)
     if frame not in (_M.MAV_FRAME_LOCAL_NED, _M.MAV_FRAME_BODY_NED):
         return f"frame {frame} not supported (LOCAL_NED 1 or BODY_NED 8)"
@@ -109,6 +113,7 @@ def parse_setpoint(v: Vehicle, msg: MAVLinkMessage) -> tuple[MotionCommand, bool
 
 
 def motion_command(v: Vehicle, now_s: float) -> MotionCommand:
+    """What the current mode flies now."""
     if not v.armed:
         return HOVER
     s = v.state
@@ -146,6 +151,7 @@ def motion_command(v: Vehicle, now_s: float) -> MotionCommand:
 
 
 def land_command(v: Vehicle, north_m: float, east_m: float) -> MotionCommand:
+    """Descend over (north_m, east_m), slowly below the land-slow height."""
     s = v.state
     slow_below_m = v.p("MPC_LAND_ALT1", "LAND_ALT_LOW", 0.01)
     slow_m_s = v.p("MPC_LAND_SPEED", "LAND_SPEED", 0.01)
@@ -156,10 +162,13 @@ def land_command(v: Vehicle, north_m: float, east_m: float) -> MotionCommand:
 
 
 def hold_command(v: Vehicle) -> MotionCommand:
+    """Hold the hold point and heading."""
     return MotionCommand(position_ned_m=v.hold_target, yaw_rad=v.hold_yaw_rad)
 
 
 def after_motion(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
+    """Transitions the motion completes: take-off reached (PX4 -> hold, ArduPilot GUIDED
+    keeps the height), the RTL phases."""
     s = v.state
     if not s.on_ground:
         v.flown_since_arm = v.flown_since_arm or v.armed
