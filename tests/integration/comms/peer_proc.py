@@ -18,7 +18,8 @@ import sys
 from companion.comms import DroneComms
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
-from swarmcore.wire import AlertKind, DroneState, Keys, Phase, TargetAlert, make_target_id
+from swarmcore.wire import AlertKind, DroneState, Keys, make_target_id
+from tests.support.states import drone_state, target_alert
 
 
 def _say(line: str) -> None:
@@ -33,38 +34,16 @@ async def _main(args: argparse.Namespace) -> None:
         comms = DroneComms(bus, Keys(args.mission), args.id, clock, state_rate_hz=20.0)
 
         def my_state() -> DroneState:
-            t_s = clock.now_s()
-            return DroneState(
-                sender=args.id,
-                t_s=t_s,
-                x_m=10.0 * args.id,
-                y_m=t_s,
-                z_m=20.0,
-                yaw_rad=0.0,
-                vx_m_s=0.0,
-                vy_m_s=1.0,
-                vz_m_s=0.0,
-                phase=Phase.PATROL,
-                battery_frac=0.9,
-            )
+            t_s = clock.now_s()  # flying north at 1 m/s
+            return drone_state(args.id, 10.0 * args.id, t_s, t_s=t_s, vy_m_s=1.0)
 
         async def stdin_commands() -> None:
             while line := await asyncio.to_thread(sys.stdin.readline):
                 command = line.strip()
                 if command == "alert":
-                    comms.publish_alert(
-                        TargetAlert(
-                            sender=args.id,
-                            t_s=0.0,
-                            kind=AlertKind.CONFIRMED,
-                            target_id=make_target_id(args.id, 1),
-                            x_m=26.4,
-                            y_m=72.3,
-                            confidence=0.9,
-                            detector=args.id,
-                            ring_radius_m=15.0,
-                        )
-                    )
+                    comms.publish_alert(target_alert(args.id, AlertKind.CONFIRMED,
+                                                     make_target_id(args.id, 1), 26.4, 72.3,
+                                                     ring_radius_m=15.0))
                 elif command == "report":
                     peers = comms.peers()
                     report = {

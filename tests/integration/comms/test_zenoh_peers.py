@@ -22,7 +22,6 @@ from swarmcore.clock import ScaledClock
 from swarmcore.wire import (
     AlertKind,
     Channel,
-    DroneState,
     DropReason,
     Keys,
     Phase,
@@ -30,6 +29,7 @@ from swarmcore.wire import (
     encode,
     make_target_id,
 )
+from tests.support.states import drone_state, target_alert
 from tests.support.waits import wait_until_async
 
 pytestmark = pytest.mark.integration
@@ -120,24 +120,10 @@ async def local_drone(
             bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=stale_after_s
         )
 
-        def my_state() -> DroneState:
-            return DroneState(
-                sender=drone_id,
-                t_s=0.0,
-                x_m=0.0,
-                y_m=0.0,
-                z_m=20.0,
-                yaw_rad=0.0,
-                vx_m_s=0.0,
-                vy_m_s=0.0,
-                vz_m_s=0.0,
-                phase=Phase.PATROL,
-                battery_frac=1.0,
-            )
-
+        state = drone_state(drone_id, battery=1.0)
         tasks = [
             asyncio.create_task(comms.run()),
-            asyncio.create_task(comms.run_state_publisher(my_state)),
+            asyncio.create_task(comms.run_state_publisher(lambda: state)),
         ]
         try:
             yield comms
@@ -171,16 +157,8 @@ async def test_two_peers_see_each_other_and_exchange_alerts(
         assert received[0].target_id == make_target_id(2, 1)
         # ... and one from this process reaches the other
         me.publish_alert(
-            TargetAlert(
-                sender=1,
-                t_s=0.0,
-                kind=AlertKind.IDENTIFIED,
-                target_id=make_target_id(2, 1),
-                x_m=26.0,
-                y_m=72.0,
-                confidence=1.0,
-                detector=2,
-            )
+            target_alert(1, AlertKind.IDENTIFIED, make_target_id(2, 1), 26.0, 72.0,
+                         confidence=1.0, detector=2)
         )
         await peer.line("alert")
         assert peer.alerts[-1]["kind"] == "identified" and peer.alerts[-1]["sender"] == 1

@@ -19,8 +19,9 @@ from groundstation.operate import command_message, send_command
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
 from swarmcore.plan import save_plan
-from swarmcore.wire import CommandKind, DroneState, Keys, MissionCommand, MissionStart, Phase
+from swarmcore.wire import CommandKind, Keys, MissionCommand, MissionStart
 from tests.integration.distribution.helpers import ROOT, ep
+from tests.support.states import drone_state
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
 
@@ -57,9 +58,7 @@ async def drone(sysid: int, port: int, x_m: float = 0.0) -> AsyncIterator[DroneC
     clock = ScaledClock()
     async with Bus.open(BusConfig(listen=[ep(port)])) as bus:
         comms = DroneComms(bus, KEYS, sysid, clock, state_rate_hz=20.0)
-        state = DroneState(sender=sysid, t_s=0.0, x_m=x_m, y_m=5.0, z_m=20.0, yaw_rad=0.0,
-                           vx_m_s=0.0, vy_m_s=0.0, vz_m_s=0.0, phase=Phase.PATROL,
-                           battery_frac=0.75)
+        state = drone_state(sysid, x_m, 5.0, battery=0.75)
         tasks = [asyncio.create_task(comms.run()),
                  asyncio.create_task(comms.run_state_publisher(lambda: state))]
         try:

@@ -11,15 +11,13 @@ from swarmcore.wire import (
     AlertKind,
     Channel,
     CommandKind,
-    DroneState,
     Keys,
     MissionCommand,
-    Phase,
-    TargetAlert,
     WireDecoder,
     encode,
     make_target_id,
 )
+from tests.support.states import drone_state, target_alert
 
 KEYS = Keys("m")
 
@@ -32,23 +30,6 @@ class FakeBus:
         self.sent.append((key, payload))
 
 
-def state(sender: int, seq: int, x: float = 0.0) -> DroneState:
-    return DroneState(
-        sender=sender,
-        seq=seq,
-        t_s=0.0,
-        x_m=x,
-        y_m=0.0,
-        z_m=20.0,
-        yaw_rad=0.0,
-        vx_m_s=0.0,
-        vy_m_s=0.0,
-        vz_m_s=0.0,
-        phase=Phase.PATROL,
-        battery_frac=0.5,
-    )
-
-
 def comms(clock: ManualClock) -> tuple[DroneComms, FakeBus]:
     bus = FakeBus()
     return DroneComms(bus, KEYS, 1, clock, stale_after_s=2.0), bus  # type: ignore[arg-type]
@@ -57,7 +38,7 @@ def comms(clock: ManualClock) -> tuple[DroneComms, FakeBus]:
 def test_peers_go_stale_by_the_injected_clock() -> None:
     clock = ManualClock()
     me, _ = comms(clock)
-    me.handle(KEYS.drone(2, Channel.STATE), encode(state(2, 1)))
+    me.handle(KEYS.drone(2, Channel.STATE), encode(drone_state(2, seq=1)))
     assert set(me.peers()) == {2}
     clock.advance(1.9)
     assert set(me.peers()) == {2} and me.peer_age_s(2) == 1.9
@@ -72,9 +53,9 @@ def test_older_or_repeated_sequence_numbers_are_dropped() -> None:
     clock = ManualClock()
     me, _ = comms(clock)
     key = KEYS.drone(2, Channel.STATE)
-    me.handle(key, encode(state(2, 5, x=5.0)))
-    me.handle(key, encode(state(2, 5, x=99.0)))  # replayed
-    me.handle(key, encode(state(2, 3, x=99.0)))  # late
+    me.handle(key, encode(drone_state(2, 5.0, seq=5)))
+    me.handle(key, encode(drone_state(2, 99.0, seq=5)))  # replayed
+    me.handle(key, encode(drone_state(2, 99.0, seq=3)))  # late
     assert me.peers()[2].x_m == 5.0
     assert me.drops == {"stale_seq": 2}
 
@@ -86,32 +67,23 @@ def test_liveliness_join_vanish_and_restart() -> None:
     me.handle_liveliness(KEYS.alive(1), alive=True)  # our own token
     me.handle_liveliness(KEYS.alive("gs"), alive=True)  # the ground station
     assert me.alive_peers == {2}
-    me.handle(KEYS.drone(2, Channel.STATE), encode(state(2, 40)))
+    me.handle(KEYS.drone(2, Channel.STATE), encode(drone_state(2, seq=40)))
     me.handle_liveliness(KEYS.alive(2), alive=False)
     assert me.peers() == {} and me.alive_peers == frozenset()
     kinds = [(e.drone_id, e.kind) for e in me.drain_peer_events()]
     assert kinds == [(2, PeerEventKind.JOINED), (2, PeerEventKind.VANISHED)]
     # the restarted drone counts its seq from 1 again: accepted
     me.handle_liveliness(KEYS.alive(2), alive=True)
-    me.handle(KEYS.drone(2, Channel.STATE), encode(state(2, 1)))
+    me.handle(KEYS.drone(2, Channel.STATE), encode(drone_state(2, seq=1)))
     assert me.peers()[2].seq == 1
 
 
 def test_own_echoes_are_ignored_and_alerts_commands_are_queued() -> None:
     clock = ManualClock()
     me, _ = comms(clock)
-    me.handle(KEYS.drone(1, Channel.STATE), encode(state(1, 1)))
+    me.handle(KEYS.drone(1, Channel.STATE), encode(drone_state(1, seq=1)))
     assert me.peers() == {}
-    alert = TargetAlert(
-        sender=3,
-        t_s=0.0,
-        kind=AlertKind.SUSPECTED,
-        target_id=make_target_id(3, 1),
-        x_m=1.0,
-        y_m=2.0,
-        confidence=0.5,
-        detector=3,
-    )
+    alert = target_alert(3, AlertKind.SUSPECTED, make_target_id(3, 1), 1.0, 2.0, confidence=0.5)
     me.handle(KEYS.drone(3, Channel.ALERT), encode(alert))
     me.handle(KEYS.broadcast_cmd, encode(MissionCommand(sender=0, t_s=0, kind=CommandKind.RETURN)))
     assert me.drain_alerts() == [alert] and me.drain_alerts() == []
@@ -122,8 +94,8 @@ def test_own_echoes_are_ignored_and_alerts_commands_are_queued() -> None:
 def test_published_messages_are_stamped_and_decodable() -> None:
     clock = ManualClock(start_s=7.0)
     me, bus = comms(clock)
-    me.publish_state(state(1, 0))
-    me.publish_state(state(1, 0))
+    me.publish_state(drone_state(1, seq=0))
+    me.publish_state(drone_state(1, seq=0))
     decoder = WireDecoder(KEYS)
     decoded = [decoder.decode(k, p) for k, p in bus.sent]
     assert [m.seq for m in decoded if m] == [1, 2]
@@ -135,7 +107,7 @@ def test_bad_messages_are_counted_never_raised() -> None:
     me, _ = comms(clock)
     key = KEYS.drone(2, Channel.STATE)
     me.handle(key, b"\xff\x00garbage")
-    me.handle(key, encode(state(2, 1)).replace(b'"x_m":0.0', b'"x_m":NaN'))
-    me.handle(key, encode(state(3, 1)))
+    me.handle(key, encode(drone_state(2, seq=1)).replace(b'"x_m":0.0', b'"x_m":NaN'))
+    me.handle(key, encode(drone_state(3, seq=1)))
     assert me.drops == {"not_json": 1, "non_finite": 1, "spoofed_sender": 1}
     assert me.peers() == {} and math.isfinite(clock.now_s())

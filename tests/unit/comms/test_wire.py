@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from functools import partial
 
 import pytest
 from hypothesis import given
@@ -14,15 +15,12 @@ from swarmcore.wire import (
     AlertKind,
     Channel,
     CommandKind,
-    DroneState,
     DropReason,
     Keys,
     MissionCommand,
     MissionStart,
-    Phase,
     PlanAck,
     PlanOffer,
-    TargetAlert,
     WireDecoder,
     WireModel,
     canonical_target_id,
@@ -30,43 +28,17 @@ from swarmcore.wire import (
     make_target_id,
     nearest_target,
 )
+from tests.support.states import drone_state, target_alert
 
 KEYS = Keys("m1")
 DIGEST = "ab" * 32
 
 
-def state(sender: int = 2, **changes: object) -> DroneState:
-    fields: dict[str, object] = dict(
-        sender=sender,
-        seq=7,
-        t_s=12.5,
-        x_m=1.0,
-        y_m=-2.0,
-        z_m=20.0,
-        yaw_rad=0.3,
-        vx_m_s=1.5,
-        vy_m_s=0.0,
-        vz_m_s=-0.1,
-        phase=Phase.PATROL,
-        battery_frac=0.8,
-    )
-    fields.update(changes)
-    return DroneState.model_validate(fields)
-
-
-def alert(sender: int = 2) -> TargetAlert:
-    return TargetAlert(
-        sender=sender,
-        seq=1,
-        t_s=3.0,
-        kind=AlertKind.CONFIRMED,
-        target_id=make_target_id(2, 1),
-        x_m=26.4,
-        y_m=72.3,
-        confidence=0.9,
-        detector=2,
-        ring_radius_m=15.0,
-    )
+# a moving drone's state and a confirmed target's alert
+state = partial(drone_state, sender=2, x_m=1.0, y_m=-2.0, t_s=12.5, battery=0.8, seq=7,
+                yaw_rad=0.3, vx_m_s=1.5, vz_m_s=-0.1)
+alert = partial(target_alert, sender=2, kind=AlertKind.CONFIRMED, target_id=make_target_id(2, 1),
+                t_s=3.0, seq=1, ring_radius_m=15.0)
 
 
 MESSAGES: list[tuple[str, WireModel]] = [

@@ -2,22 +2,14 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 from groundstation.monitor import SwarmView, render
-from swarmcore.wire import AlertKind, ControlHolder, DroneState, DroneStatus, Phase, TargetAlert
+from swarmcore.wire import AlertKind, ControlHolder, DroneStatus, Phase
+from tests.support.states import drone_state, target_alert
 
-
-def state(sender: int, x_m: float = 1.0, phase: Phase = Phase.PATROL, battery: float = 0.8,
-          target: str | None = None) -> DroneState:
-    return DroneState(sender=sender, t_s=0.0, x_m=x_m, y_m=2.0, z_m=20.0, yaw_rad=0.0,
-                      vx_m_s=0.0, vy_m_s=0.0, vz_m_s=0.0, phase=phase, battery_frac=battery,
-                      target_id=target)
-
-
-def alert(
-    sender: int, kind: AlertKind, target: str = "T001-0001", x_m: float = 26.4
-) -> TargetAlert:
-    return TargetAlert(sender=sender, t_s=0.0, kind=kind, target_id=target, x_m=x_m, y_m=72.3,
-                       confidence=0.9, detector=1)
+state = partial(drone_state, x_m=1.0, y_m=2.0, battery=0.8)
+alert = partial(target_alert, target_id="T001-0001", detector=1)
 
 
 def rows(text: str) -> dict[str, list[str]]:
@@ -70,7 +62,7 @@ def test_targets_keep_their_furthest_status_and_reporters() -> None:
     view.on_alert(alert(1, AlertKind.SUSPECTED))
     view.on_alert(alert(1, AlertKind.CONFIRMED, x_m=26.0))
     view.on_alert(alert(2, AlertKind.SUSPECTED))  # late and lower: does not undo confirmed
-    view.on_alert(alert(3, AlertKind.DISMISSED, target="T003-0001", x_m=100.0))
+    view.on_alert(alert(3, AlertKind.DISMISSED, target_id="T003-0001", x_m=100.0))
     text = render(view, 0.0, "m")
     r = rows(text)
     assert r["T001-0001"] == ["T001-0001", "confirmed", "26.0", "72.3", "1", "1,2"]

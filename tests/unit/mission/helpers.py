@@ -20,7 +20,8 @@ from companion.mission import (
 )
 from companion.perception import Detection
 from swarmcore.plan import Trajectory
-from swarmcore.wire import AlertKind, DroneState, Phase, TargetAlert
+from swarmcore.wire import AlertKind, Phase, TargetAlert
+from tests.support.states import target_alert
 
 ALT_M = 20.0
 # 100 m east at 5 m/s, 20 m up, then 100 m back west: 40 s of patrol
@@ -40,30 +41,6 @@ def own(x: float = 0.0, y: float = 0.0, z: float = ALT_M, yaw: float = 0.0) -> O
     return OwnState(x, y, z, yaw)
 
 
-def peer(
-    drone_id: int,
-    x: float,
-    y: float,
-    phase: Phase = Phase.PATROL,
-    target_id: str | None = None,
-    z: float = ALT_M,
-) -> DroneState:
-    return DroneState(
-        sender=drone_id,
-        t_s=0.0,
-        x_m=x,
-        y_m=y,
-        z_m=z,
-        yaw_rad=0.0,
-        vx_m_s=0.0,
-        vy_m_s=0.0,
-        vz_m_s=0.0,
-        phase=phase,
-        battery_frac=0.9,
-        target_id=target_id,
-    )
-
-
 def seen(x: float, y: float, t_s: float = 0.0, confidence: float = 0.9) -> Detection:
     return Detection(x, y, 0.0, confidence, t_s)
 
@@ -77,17 +54,8 @@ def alert(
     detector: int | None = None,
     ring_radius_m: float | None = None,
 ) -> TargetAlert:
-    return TargetAlert(
-        sender=sender,
-        t_s=0.0,
-        kind=kind,
-        target_id=target_id,
-        x_m=x,
-        y_m=y,
-        confidence=0.9,
-        detector=detector or sender,
-        ring_radius_m=ring_radius_m,
-    )
+    return target_alert(sender, kind, target_id, x, y, detector=detector,
+                        ring_radius_m=ring_radius_m)
 
 
 @dataclass

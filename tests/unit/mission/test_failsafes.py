@@ -11,8 +11,9 @@ from companion.control.fence import PolygonArea
 from companion.control.types import ControlMode
 from companion.mission import MissionConfig, TeammateLostPolicy, VehicleStatus
 from swarmcore.wire import AlertKind, CommandKind, MissionCommand, Phase, make_target_id
+from tests.support.states import drone_state
 
-from .helpers import ALT_M, ON_GROUND, Runner, alert, own, patrolling, peer, seen
+from .helpers import ALT_M, ON_GROUND, Runner, alert, own, patrolling, seen
 
 CONFIG = MissionConfig(drone_id=1)
 LINK_DOWN = VehicleStatus(link_ok=False, ready=False, airborne=True)
@@ -160,7 +161,8 @@ def test_teammate_lost_on_the_ring_the_others_re_form_and_identify() -> None:
     runner.tick(alerts=(alert(AlertKind.CONFIRMED, tid, *TARGET, sender=1, ring_radius_m=12.0),))
     assert runner.phase is Phase.IDENTIFY
     p1, p2, p3 = (_ring_xy(12.0, b) for b in (0.0, 120.0, 240.0))
-    three = {1: peer(1, *p1, Phase.IDENTIFY, tid), 3: peer(3, *p3, Phase.IDENTIFY, tid)}
+    three = {1: drone_state(1, *p1, phase=Phase.IDENTIFY, target=tid),
+             3: drone_state(3, *p3, phase=Phase.IDENTIFY, target=tid)}
     for _ in range(50):
         out = runner.tick(own=own(*p2, ALT_M), peers=three)
     assert out.objective.ring.member_ids == frozenset({1, 3})  # type: ignore[union-attr]
@@ -171,7 +173,8 @@ def test_teammate_lost_on_the_ring_the_others_re_form_and_identify() -> None:
     assert runner.phase is Phase.IDENTIFY
     q2, q3 = _ring_xy(12.0, 90.0), _ring_xy(12.0, 270.0)  # the controller re-spaces them
     for _ in range(int(10.0 / 0.1) + 5):
-        runner.tick(own=own(*q2, ALT_M), peers={3: peer(3, *q3, Phase.IDENTIFY, tid)})
+        runner.tick(own=own(*q2, ALT_M),
+                    peers={3: drone_state(3, *q3, phase=Phase.IDENTIFY, target=tid)})
     (identified,) = runner.alerts(AlertKind.IDENTIFIED)
     assert identified.target_id == tid and identified.sender == 2
     assert runner.phase is Phase.PATROL

@@ -12,8 +12,9 @@ from companion.control.types import ControlMode
 from companion.mission import MissionConfig, MissionOutput, TargetStatus
 from companion.perception import Detection
 from swarmcore.wire import AlertKind, Phase, make_target_id
+from tests.support.states import drone_state
 
-from .helpers import ALT_M, PATROL, Runner, alert, own, patrolling, peer, seen
+from .helpers import ALT_M, PATROL, Runner, alert, own, patrolling, seen
 
 CONFIG = MissionConfig(drone_id=1)
 TARGET = (30.0, 8.0)
@@ -200,12 +201,12 @@ def test_ring_of_three_identifies_and_everyone_resumes() -> None:
     assert recruit.phase is Phase.IDENTIFY
     p1, p2, p3 = (_on_ring(TARGET, radius, b) for b in (0.0, 120.0, 240.0))
     mates_of_1 = {
-        2: peer(2, p2[0], p2[1], Phase.IDENTIFY, tid),
-        3: peer(3, p3[0], p3[1], Phase.IDENTIFY, tid),
+        2: drone_state(2, p2[0], p2[1], phase=Phase.IDENTIFY, target=tid),
+        3: drone_state(3, p3[0], p3[1], phase=Phase.IDENTIFY, target=tid),
     }
     mates_of_2 = {
-        1: peer(1, p1[0], p1[1], Phase.IDENTIFY, tid),
-        3: peer(3, p3[0], p3[1], Phase.IDENTIFY, tid),
+        1: drone_state(1, p1[0], p1[1], phase=Phase.IDENTIFY, target=tid),
+        3: drone_state(3, p3[0], p3[1], phase=Phase.IDENTIFY, target=tid),
     }
     out = owner.tick(own=own(*p1), peers=mates_of_1)
     assert out.objective.ring.member_ids == frozenset({2, 3})  # type: ignore[union-attr]
@@ -225,7 +226,8 @@ def test_uneven_ring_is_not_held() -> None:
     radius = runner.outputs[-1].objective.ring.radius_m  # type: ignore[union-attr]
     p1, p2 = _on_ring(TARGET, radius, 0.0), _on_ring(TARGET, radius, 60.0)  # gap 60, not 180
     for _ in range(200):
-        runner.tick(own=own(*p1), peers={2: peer(2, p2[0], p2[1], Phase.IDENTIFY, tid)})
+        runner.tick(own=own(*p1),
+                    peers={2: drone_state(2, p2[0], p2[1], phase=Phase.IDENTIFY, target=tid)})
     assert runner.phase is Phase.IDENTIFY and not runner.alerts(AlertKind.IDENTIFIED)
 
 

@@ -36,6 +36,7 @@ from companion.perception import (
 )
 from swarmcore.plan import Trajectory
 from swarmcore.wire import AlertKind, DroneState, Phase, TargetAlert
+from tests.support.states import drone_state
 
 DT_S = 0.1
 ALT_M = 20.0
@@ -83,19 +84,10 @@ class SimDrone:
         return OwnState(self.x, self.y, self.z, self.yaw, self.vx, self.vy, self.vz)
 
     def wire_state(self) -> DroneState:
-        return DroneState(
-            sender=self.drone_id,
-            t_s=0.0,
-            x_m=self.x,
-            y_m=self.y,
-            z_m=self.z,
-            yaw_rad=self.yaw,
-            vx_m_s=self.vx,
-            vy_m_s=self.vy,
-            vz_m_s=self.vz,
-            phase=self.state.phase,
-            battery_frac=0.9,
-            target_id=self.out.target_id if self.out else None,
+        return drone_state(
+            self.drone_id, self.x, self.y, self.z, phase=self.state.phase,
+            target=self.out.target_id if self.out else None,
+            yaw_rad=self.yaw, vx_m_s=self.vx, vy_m_s=self.vy, vz_m_s=self.vz,
         )
 
     def frame(self, t_s: float, camera: CameraModel) -> CameraFrame:
