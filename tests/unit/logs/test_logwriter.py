@@ -169,3 +169,35 @@ def test_the_environment_can_slow_the_default_opener(
     sink = open_file(tmp_path / "b.bin", "wb")
     assert not isinstance(sink, SlowFile)
     sink.close()
+
+
+class FlushTimes(SlowFile):
+    """A slow file that notes when it is flushed."""
+
+    def __init__(self, inner: BinarySink, delay_s: float) -> None:
+        super().__init__(inner, delay_s)
+        self.flushed_at: list[float] = []
+
+    def flush(self) -> None:
+        super().flush()
+        self.flushed_at.append(time.monotonic())
+
+
+def test_a_busy_writer_still_flushes_every_period(tmp_path: Path) -> None:
+    files: list[FlushTimes] = []
+
+    def opener(path: Path, mode: str) -> BinarySink:
+        files.append(FlushTimes(open_file(path, mode), delay_s=0.03))
+        return files[0]
+
+    writer = LogWriter(tmp_path / "log.bin", flush_period_s=0.2, opener=opener)
+    start_s = time.monotonic()
+    while time.monotonic() - start_s < 1.5:  # faster than the file: never idle for long
+        writer.put(b"x" * 100)
+        time.sleep(0.002)
+    busy_end_s = time.monotonic()
+    flushes = [t for t in files[0].flushed_at if t <= busy_end_s]
+    gaps = [b - a for a, b in zip([start_s, *flushes], flushes, strict=False)]
+    writer.close()
+    assert len(flushes) >= 3 and max(gaps) < 1.0  # every 0.2 s and a write or so, on a loaded
+    # machine well under the one second promised
