@@ -9,13 +9,10 @@ from collections.abc import Callable
 import pytest
 
 from swarmcore.bus import Bus, BusConfig, BusError, QueueMode
+from tests.support.comms import ep
 from tests.support.waits import wait_until_async
 
 pytestmark = pytest.mark.integration
-
-
-def ep(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
 
 
 async def _connected(a: Bus, b: Bus) -> None:

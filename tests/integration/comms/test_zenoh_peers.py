@@ -29,6 +29,7 @@ from swarmcore.wire import (
     encode,
     make_target_id,
 )
+from tests.support.comms import ep, running
 from tests.support.states import drone_state, target_alert
 from tests.support.waits import wait_until_async
 
@@ -36,10 +37,6 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[3]
 MISSION = "itest"
 KEYS = Keys(MISSION)
-
-
-def ep(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
 
 
 class PeerProcess:
@@ -119,18 +116,8 @@ async def local_drone(
         comms = DroneComms(
             bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=stale_after_s
         )
-
-        state = drone_state(drone_id, battery=1.0)
-        tasks = [
-            asyncio.create_task(comms.run()),
-            asyncio.create_task(comms.run_state_publisher(lambda: state)),
-        ]
-        try:
+        async with running(comms, drone_state(drone_id, battery=1.0)):
             yield comms
-        finally:
-            for task in tasks:
-                task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
 
 
 async def test_two_peers_see_each_other_and_exchange_alerts(

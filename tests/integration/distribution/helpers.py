@@ -9,11 +9,9 @@ import signal
 import sys
 from pathlib import Path
 
+from tests.support.comms import ep
+
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def ep(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
 
 
 class Companion:

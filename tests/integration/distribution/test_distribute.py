@@ -19,7 +19,8 @@ from groundstation.distribute import Delivery, DeliveryStatus, distribute
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.plan import Plan, drone_digest, load_plan, save_plan
 from swarmcore.wire import Channel, Keys, PlanAck, PlanOffer, WireDecoder, encode
-from tests.integration.distribution.helpers import ROOT, Companion, ep
+from tests.integration.distribution.helpers import ROOT, Companion
+from tests.support.comms import ep
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
 

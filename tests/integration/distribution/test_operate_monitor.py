@@ -20,7 +20,8 @@ from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
 from swarmcore.plan import save_plan
 from swarmcore.wire import CommandKind, Keys, MissionCommand, MissionStart
-from tests.integration.distribution.helpers import ROOT, ep
+from tests.integration.distribution.helpers import ROOT
+from tests.support.comms import ep, running
 from tests.support.states import drone_state
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
@@ -58,15 +59,8 @@ async def drone(sysid: int, port: int, x_m: float = 0.0) -> AsyncIterator[DroneC
     clock = ScaledClock()
     async with Bus.open(BusConfig(listen=[ep(port)])) as bus:
         comms = DroneComms(bus, KEYS, sysid, clock, state_rate_hz=20.0)
-        state = drone_state(sysid, x_m, 5.0, battery=0.75)
-        tasks = [asyncio.create_task(comms.run()),
-                 asyncio.create_task(comms.run_state_publisher(lambda: state))]
-        try:
+        async with running(comms, drone_state(sysid, x_m, 5.0, battery=0.75)):
             yield comms
-        finally:
-            for task in tasks:
-                task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
 
 
 async def test_start_from_the_cli_reaches_a_drone_with_one_start_time(
