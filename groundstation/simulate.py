@@ -35,6 +35,7 @@ from typing import Any
 import yaml
 
 from groundstation.distribute import distribute
+from groundstation.outdirs import RUN_MARKER, mark, may_replace
 from groundstation.processes import ProcessGroup, free_ports
 from groundstation.scenario import (
     DEFAULT_LAUNCH_DISTANCE_M,
@@ -56,6 +57,9 @@ from swarmcore.plan import Plan, load_plan
 from swarmcore.wire import Channel, Keys, WireDecoder
 
 logger = logging.getLogger(__name__)
+
+SIMULATE = "groundstation simulate"
+__all__ = ["RUN_MARKER", "Simulation", "prepare_run_dir"]
 
 def _python_m(module: str, *args: str) -> list[str]:
     return [sys.executable, "-m", module, *args]
@@ -422,31 +426,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.set_defaults(func=run)
 
 
-RUN_MARKER = ".sar-swarm-run"  # written into every run directory `simulate` creates
-
-
 def prepare_run_dir(out: Path, force: bool) -> None:
-    """Create `out` (or use it, if empty) and mark it as a run directory of this program.
-
-    A non-empty `out` is replaced only with `force` and only if it carries the marker, i.e.
-    this program made it; anything else (the repository, a home folder, a user's folder) is
-    refused and nothing is deleted.
-    """
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out} exists and is not a directory: refusing to use it")
-    if out.is_dir() and any(out.iterdir()):
-        if not (out / RUN_MARKER).is_file():
-            raise ConfigError(
-                f"{out} is not empty and is not a run directory made by groundstation simulate: "
-                "refusing to use it (nothing deleted); give a new or empty directory"
-            )
-        if not force:
-            raise ConfigError(f"{out} is a previous run (use --force to replace it)")
-        if out.is_symlink():
-            raise ConfigError(f"{out} is a symbolic link: refusing to replace it")
-        shutil.rmtree(out)
+    """Create `out` (or use it, if empty) and mark it as a run directory of this program; a
+    previous run is replaced only with `force` (`groundstation.outdirs`)."""
+    if may_replace(out, RUN_MARKER, force, SIMULATE):
+        shutil.rmtree(out)  # marked: a run directory this program made
     out.mkdir(parents=True, exist_ok=True)
-    (out / RUN_MARKER).write_text("made by groundstation simulate; --force may replace it\n")
+    mark(out, RUN_MARKER, SIMULATE)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,9 +16,10 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
+from groundstation.outdirs import PLAN_MARKER, mark, may_replace
 from groundstation.planning.planner import PlanResult
 from groundstation.planning.timing import simplify
-from swarmcore.errors import PlanError
+from swarmcore.errors import ConfigError, PlanError
 from swarmcore.geodesy import LocalTangentPlane
 from swarmcore.plan import Plan, save_plan
 
@@ -230,12 +231,13 @@ def draw_preview(result: PlanResult, path: Path) -> None:
 def write_plan_directory(
     result: PlanResult, plane: LocalTangentPlane, out_dir: str | Path, force: bool = False
 ) -> Path:
-    """Write every output into `out_dir` (created; replaced only with `force`), atomically."""
+    """Write every output into `out_dir` (created), atomically; a non-empty `out_dir` is
+    replaced only with `force` and only if this program made it (`groundstation.outdirs`)."""
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise PlanError("output path exists and is not a directory", str(out))
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise PlanError("output directory is not empty (use --force to replace it)", str(out))
+    try:
+        may_replace(out, PLAN_MARKER, force, "groundstation plan")
+    except ConfigError as exc:
+        raise PlanError(str(exc)) from None
     parent = out.resolve().parent
     if not parent.is_dir():
         raise PlanError("the output directory's parent does not exist", str(parent))
@@ -260,6 +262,7 @@ def write_plan_directory(
 def _write_all(result: PlanResult, plane: LocalTangentPlane, tmp: Path) -> None:
     plan: Plan = result.plan
     save_plan(plan, tmp / PLAN_FILE)
+    mark(tmp, PLAN_MARKER, "groundstation plan")
     (tmp / GEOJSON_FILE).write_text(json.dumps(feature_collection(result, plane)), "utf-8")
     for d in result.drones:
         (tmp / qgc_file_name(d.sysid)).write_text(

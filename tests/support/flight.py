@@ -6,6 +6,8 @@
     assert swarm.companion_exit(1) == 0
     swarm.group.stop_all()
 
+Each stub flies with the failsafe parameters deploy/ sets on a real drone (PX4: an offboard loss
+holds, COM_OBL_RC_ACT 5) unless `Drone(deploy_params=False)` asks for the autopilot's defaults.
 Each stub is launched at its drone's plan start point, `home_up_m` above the plan's ground (its
 `--home` altitude is above mean sea level, as real autopilots report it). PX4 stubs speak
 `udpout` to a companion's `udpin`, ArduPilot stubs serve `tcpin` as ArduPilot SITL does. The
@@ -24,11 +26,17 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.processes import ProcessGroup, free_port
+from groundstation.scenario import VEHICLE_PARAMS
 from swarmcore.geodesy import LocalTangentPlane
 from swarmcore.plan import load_plan
 from tests.support.waits import wait_until
 
 __all__ = ["Drone", "Swarm", "read_jsonl", "wait_until"]
+
+
+def deploy_param_args(autopilot: str) -> list[str]:
+    """`--param NAME=VALUE` for what deploy/ sets on a real drone (as `simulate` flies them)."""
+    return [a for n, v in VEHICLE_PARAMS[autopilot].items() for a in ("--param", f"{n}={v:g}")]
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
@@ -49,6 +57,7 @@ class Drone:
     home_up_m: float = 0.0  # home above the plan's ground
     home_xy_m: tuple[float, float] | None = None  # default: the plan's start point
     stub_args: list[str] = field(default_factory=list)
+    deploy_params: bool = True  # the failsafe parameters deploy/ sets (PX4: offboard loss -> Hold)
     companion_args: list[str] = field(default_factory=list)
     stub_link: str = ""
     companion_link: str = ""
@@ -94,7 +103,8 @@ class Swarm:
             sys.executable, "-m", "sim_vehicle_stub", "--sysid", str(sysid),
             "--autopilot", d.autopilot, "--link", d.stub_link, "--home", self.home_of(d),
             "--speedup", str(self.speedup),
-            "--truth-log", str(self.logs / f"truth{sysid}.jsonl"), *d.stub_args, *extra,
+            "--truth-log", str(self.logs / f"truth{sysid}.jsonl"),
+            *(deploy_param_args(d.autopilot) if d.deploy_params else []), *d.stub_args, *extra,
         ])
 
     def start_companions(self, *extra: str) -> None:

@@ -106,7 +106,7 @@ def test_vehicle_link_cut_mid_flight_and_restored(solo: Callable[..., Swarm]) ->
 def test_companion_killed_in_flight_the_vehicle_fails_safe(
     solo: Callable[..., Swarm], autopilot: str
 ) -> None:
-    swarm = solo(autopilot)
+    swarm = solo(autopilot, deploy_params=False)  # the autopilots' own defaults
     swarm.start_stubs()
     swarm.start_companions()
     swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol")

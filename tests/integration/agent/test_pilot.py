@@ -54,7 +54,7 @@ def test_our_own_stall_is_retaken_a_bounded_number_of_times(solo: Callable[..., 
     """PX4 with COM_OBL_RC_ACT = Hold (deploy/px4-params.txt): each freeze of the companion
     (2.5 s of vehicle time without setpoints) makes the vehicle hold; the companion takes it
     back, at most 3 times a minute (vehicle time), then leaves it holding."""
-    swarm = solo("px4", stub_args=["--param", "COM_OBL_RC_ACT=5"])
+    swarm = solo("px4")  # deploy/'s parameters: COM_OBL_RC_ACT = Hold
     swarm.start_stubs()
     swarm.start_companions()
     swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol")
@@ -78,7 +78,7 @@ def test_after_a_link_outage_that_found_it_in_rtl_the_vehicle_stays_in_rtl(
 ) -> None:
     """PX4 with its default parameters and no RC: the outage stops the setpoints, the vehicle
     goes AUTO.RTL; once the link is back the companion reads the mode and leaves it alone."""
-    swarm = solo("px4")
+    swarm = solo("px4", deploy_params=False)
     swarm.start_stubs()
     swarm.start_companions()
     swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol")

@@ -39,7 +39,7 @@ def test_a_non_empty_folder_it_did_not_make_is_refused_and_left_intact(
     tmp_path: Path, force: bool
 ) -> None:
     before = _user_folder(tmp_path / "mine")
-    with pytest.raises(ConfigError, match="not a run directory made by groundstation simulate"):
+    with pytest.raises(ConfigError, match="not a directory made by groundstation simulate"):
         prepare_run_dir(tmp_path / "mine", force)
     assert _contents(tmp_path / "mine") == before
 

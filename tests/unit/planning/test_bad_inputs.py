@@ -244,25 +244,33 @@ def test_missing_area_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert not out.exists()
 
 
-def test_non_empty_output_is_kept_unless_forced(
+def test_non_empty_output_is_kept_unless_it_is_an_earlier_plan_and_forced(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """A folder the planner did not make is never replaced, --force or not; an earlier plan
+    directory (it carries the planner's marker) is replaced with --force only."""
     area = tmp_path / "area.geojson"
     area.write_text(json.dumps(fc(FIELD)))
     out = tmp_path / "out"
     out.mkdir()
     (out / "precious.txt").write_text("keep me")
-    code = main(["plan", "--area", str(area), "--drones", "3", "--out", str(out), "--quiet"])
-    err = capsys.readouterr().err.strip()
-    assert code == 1 and "not empty (use --force" in err
-    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
+    base = ["plan", "--area", str(area), "--drones", "3", "--out", str(out), "--quiet"]
+    for extra in ([], ["--force"]):
+        code = main([*base, *extra])
+        err = capsys.readouterr().err.strip()
+        assert code == 1 and "not a directory made by groundstation plan" in err
+        assert "\n" not in err and "nothing deleted" in err
+        assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["area.geojson", "out"]
-    code = main(
-        ["plan", "--area", str(area), "--drones", "3", "--out", str(out), "--quiet", "--force"]
-    )
-    assert code == 0
-    assert "precious.txt" not in {p.name for p in out.iterdir()}
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["area.geojson", "out"]
+    plans = tmp_path / "plans"
+    again = ["plan", "--area", str(area), "--drones", "3", "--out", str(plans), "--quiet"]
+    assert main(again) == 0
+    capsys.readouterr()
+    assert main(again) == 1
+    assert "use --force" in capsys.readouterr().err
+    code = main([*again, "--force"])
+    assert code == 0 and (plans / "plan.yaml").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["area.geojson", "out", "plans"]
 
 
 def test_a_failure_while_writing_leaves_nothing(

@@ -79,6 +79,7 @@ def test_paper_case_from_the_command_line(
     assert code == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == [
+        ".sar-swarm-plan",  # the planner's mark: --force may replace this directory, nothing else
         "drone_1.plan",
         "drone_2.plan",
         "drone_3.plan",
