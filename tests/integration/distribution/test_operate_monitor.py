@@ -137,9 +137,9 @@ async def test_monitor_once_shows_two_drones_then_one_vanishing(
         lines = out.strip().splitlines()
         assert lines[0].startswith(f"mission {MISSION}  drones 2 (ok 2)  targets 0")
         rows = {line.split()[0]: line.split() for line in lines[2:]}
-        assert rows["1"][:7] == ["1", "ok", "patrol", "11.0", "5.0", "20.0", "75%"]
-        assert rows["2"][:4] == ["2", "ok", "patrol", "22.0"]
-        assert float(rows["1"][7]) < 1.0  # link age: states arrive at 20 Hz
+        assert rows["1"][:8] == ["1", "ok", "patrol", "none", "11.0", "5.0", "20.0", "75%"]
+        assert rows["2"][:5] == ["2", "ok", "patrol", "none", "22.0"]
+        assert float(rows["1"][8]) < 1.0  # link age: states arrive at 20 Hz
 
     # in-process, one drone going away while watched
     frames: list[str] = []
