@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--autopilot", choices=sorted(PERSONALITIES), default="px4")
     p.add_argument("--link", default="udpout:127.0.0.1:14540",
                    help="udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT, tcp:, serial:")
+    p.add_argument("--gcs-link", action="append", default=[], metavar="SPEC",
+                   help="a further MAVLink link, e.g. for a ground station (repeatable), as "
+                        "PX4's and ArduPilot's extra MAVLink ports")
     p.add_argument("--home", default="42.0,12.0,0",
                    help="LAT,LON[,ALT_AMSL] (deg, deg, m above mean sea level): the boot point")
     p.add_argument("--speedup", type=_positive, default=1.0, help="simulated time per wall time")
@@ -105,9 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> tuple[StubConfig, RunOptions]:
     """Validate everything; ConfigError (one line) for anything unusable."""
-    link = parse_link(args.link)
-    if link.kind != "serial" and not link.is_loopback and not args.allow_remote:
-        raise ConfigError(f"link {link} is not on loopback (pass --allow-remote to allow it)")
+    link, *gcs_links = (parse_link(text) for text in (args.link, *args.gcs_link))
+    for spec in (link, *gcs_links):
+        if spec.kind != "serial" and not spec.is_loopback and not args.allow_remote:
+            raise ConfigError(f"link {spec} is not on loopback (pass --allow-remote to allow it)")
     home = parse_lat_lon_alt(args.home)
     if args.speedup > MAX_SPEEDUP:
         raise ConfigError(f"--speedup {args.speedup} is above {MAX_SPEEDUP:g}")
@@ -164,7 +168,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[StubConfig, RunOptions]:
             raise ConfigError(str(exc)) from None
     options = RunOptions(
         link=link, speedup=args.speedup, signing_key=key, truth_log=args.truth_log,
-        truth_rate_hz=args.truth_rate_hz,
+        truth_rate_hz=args.truth_rate_hz, extra_links=tuple(gcs_links),
     )
     return config, options
 

@@ -1,10 +1,12 @@
-"""The stub vehicle process: the MAVLink transport, the scaled clock and `VehicleCore`, wired.
+"""The stub vehicle process: the MAVLink transports, the scaled clock and `VehicleCore`, wired.
 
-`run_stub` runs until `stop` is set (the CLI sets it on SIGINT/SIGTERM). Two tasks share one
-`VehicleCore` on one event loop (no locks needed): the receiver answers each message as it
-arrives, the ticker advances the simulation and sends the streams that fall due, sleeping until
-the next one (at most 50 ms of wall time), and writes the truth log at `truth_rate_hz` of
-simulated time.
+`run_stub` runs until `stop` is set (the CLI sets it on SIGINT/SIGTERM). The tasks share one
+`VehicleCore` on one event loop (no locks needed): a receiver per link answers each message on
+the link it came by (further links, `extra_links`, are a ground station's, as PX4's and
+ArduPilot's extra MAVLink ports; every link gets the same telemetry, a simplification: ArduPilot
+streams per port what was asked on it); the ticker advances the simulation and sends the streams
+that fall due, sleeping until the next one (at most 50 ms of wall time), and writes the truth log
+at `truth_rate_hz` of simulated time.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class RunOptions:
     signing_key: bytes | None = None
     truth_log: Path | None = None
     truth_rate_hz: float = 10.0
+    extra_links: tuple[LinkSpec, ...] = ()
 
 
 async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event) -> VehicleCore:
@@ -45,11 +48,19 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
             key=options.signing_key, require_signed=True,
             allow_unsigned=core.personality.unsigned_allowed,
         )
-    transport = MavlinkTransport(
-        options.link, system_id=config.system_id, component_id=config.component_id,
-        signing=signing,
-    )
-    await transport.open()  # before the truth log: a link that fails leaves no file behind
+    transports = [
+        MavlinkTransport(spec, system_id=config.system_id, component_id=config.component_id,
+                         signing=signing)
+        for spec in (options.link, *options.extra_links)
+    ]
+    for opened, link in enumerate(transports):
+        try:
+            await link.open()  # before the truth log: a link that fails leaves no file behind
+        except BaseException:
+            for other in transports[:opened]:
+                await other.close()
+            raise
+    transport = transports[0]
     truth = TruthLog(options.truth_log) if options.truth_log is not None else None
     _log.info(
         "sysid %d %s on %s (local %s), home %s, speed-up %g%s", config.system_id,
@@ -59,14 +70,15 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
 
     def broadcast(messages: list[MAVLinkMessage]) -> None:
         for message in messages:
-            transport.send(message)
+            for link in transports:
+                link.send(message)
 
-    async def receive() -> None:
-        async for rx in transport:
+    async def receive(link: MavlinkTransport) -> None:
+        async for rx in link:
             now_s = clock.now_s()
             broadcast(core.step(now_s))
             for reply in core.handle(rx.msg, now_s):
-                transport.send(reply, peer=rx.peer)
+                link.send(reply, peer=rx.peer)
 
     timing = _TickTiming()
 
@@ -92,13 +104,16 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
     sim_start_s = clock.now_s()
     try:
         async with asyncio.TaskGroup() as group:
-            group.create_task(receive())
+            for link in transports:
+                group.create_task(receive(link))
             ticker = group.create_task(tick())
             await stop.wait()
             ticker.cancel()
-            await transport.close()
+            for link in transports:
+                await link.close()
     finally:
-        await transport.close()
+        for link in transports:
+            await link.close()
         if truth is not None:
             truth.write(core.truth(clock.now_s()))
             truth.close()

@@ -4,6 +4,7 @@ it stays in RTL; a mode change from a ground station is never overridden."""
 
 from __future__ import annotations
 
+import asyncio
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -12,6 +13,7 @@ from typing import Any
 
 import pytest
 
+from groundstation.processes import free_port
 from tests.support.flight import Drone, Swarm
 from tests.support.plans import make_plan
 
@@ -95,3 +97,102 @@ def test_after_a_link_outage_that_found_it_in_rtl_the_vehicle_stays_in_rtl(
     assert any("mode rtl not ours" in e for e in control_events(swarm))
     assert "taking control (pilot)" not in control_events(swarm)
     assert "landed (pilot had control)" in swarm.companion_output(1)
+
+
+# DO_SET_MODE as a ground station sends it: (base mode, custom main / mode number, sub mode).
+GCS_MODES = {
+    "px4": {"hold": (1, 4, 3), "position": (1, 3, 0), "rtl": (1, 4, 5), "land": (1, 4, 6)},
+    "ardupilot": {"hold": (1, 5, 0), "position": (1, 16, 0), "rtl": (1, 6, 0), "land": (1, 9, 0)},
+}
+TRUTH_MODE = {
+    "px4": {"hold": "AUTO.LOITER", "position": "POSCTL", "rtl": "AUTO.RTL", "land": "AUTO.LAND"},
+    "ardupilot": {"hold": "LOITER", "position": "POSHOLD", "rtl": "RTL", "land": "LAND"},
+}
+OURS = {"px4": "OFFBOARD", "ardupilot": "GUIDED"}
+
+
+async def gcs_set_mode(port: int, autopilot: str, mode: str) -> None:
+    """A ground station on the stub's second link switches the vehicle's mode (MAVLink 2 on
+    loopback, as QGroundControl does)."""
+    from swarmcore.linkspec import parse_link
+    from swarmcore.mavlink import MavlinkTransport, mavlink2
+
+    base, custom, sub = GCS_MODES[autopilot][mode]
+    async with MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=255,
+                                component_id=190) as gcs:
+        gcs.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # a GCS (type 6)
+        for confirmation in range(3):  # as a GCS does until it sees the ACK
+            gcs.send(mavlink2.MAVLink_command_long_message(
+                1, 1, 176, confirmation, base, custom, sub, 0, 0, 0, 0))
+            try:
+                async with asyncio.timeout(1.0):
+                    async for rx in gcs:
+                        if rx.msg.get_type() == "COMMAND_ACK" and rx.msg.command == 176:
+                            assert rx.msg.result == 0
+                            return
+            except TimeoutError:
+                continue
+    pytest.fail(f"no COMMAND_ACK for DO_SET_MODE {mode}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("mode", ["hold", "position", "rtl", "land"])
+def test_a_ground_station_mode_change_is_never_overridden(
+    solo: Callable[..., Swarm], autopilot: str, mode: str
+) -> None:
+    port = free_port()
+    swarm = solo(autopilot, stub_args=["--gcs-link", f"udpin:127.0.0.1:{port}"])
+    swarm.start_stubs()
+    swarm.start_companions()
+    swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol", timeout_s=120.0)
+    switched_s = time.time()
+    asyncio.run(gcs_set_mode(port, autopilot, mode))
+    swarm.wait_until("the pilot's mode", lambda: swarm.truth(1)[-1]["mode"]
+                     == TRUTH_MODE[autopilot][mode], timeout_s=10.0)
+    if mode in ("rtl", "land"):
+        assert swarm.companion_exit(1, 120.0) == 0  # landed by the autopilot, not re-flown
+        assert "landed (pilot had control)" in swarm.companion_output(1)
+    else:
+        time.sleep(15.0 / SPEEDUP)  # 15 s of vehicle time: three retake periods
+    modes = modes_after(swarm, switched_s + 0.5)
+    assert modes and OURS[autopilot] not in modes, modes
+    events = control_events(swarm)
+    assert any(e.startswith("mode") and "not ours" in e for e in events), events
+    assert events[-1].startswith("mode"), events  # nothing asked after the takeover
+    ticks = [r for r in swarm.flight_log(1)
+             if r.get("kind") == "tick" and r["wall_s"] > switched_s + 0.5]
+    assert all(r["command"] is None for r in ticks), "setpoints streamed to a pilot's vehicle"
+
+
+def test_resume_hands_the_vehicle_back_and_the_patrol_goes_on(
+    solo: Callable[..., Swarm], unused_tcp_port: int
+) -> None:
+    from groundstation.operate import command_message, send_command
+    from swarmcore.bus import Bus, BusConfig
+    from swarmcore.wire import CommandKind, Keys
+
+    port = free_port()
+    swarm = solo("px4", stub_args=["--gcs-link", f"udpin:127.0.0.1:{port}"])
+    swarm.start_stubs()
+    swarm.start_companions()
+    swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol", timeout_s=120.0)
+    asyncio.run(gcs_set_mode(port, "px4", "hold"))
+    swarm.wait_until("hold", lambda: swarm.truth(1)[-1]["mode"] == "AUTO.LOITER", timeout_s=10.0)
+    time.sleep(1.0)
+    config = BusConfig(listen=[f"tcp/127.0.0.1:{unused_tcp_port}"],
+                       connect=[f"tcp/127.0.0.1:{swarm.zenoh_ports[1]}"])
+
+    async def resume() -> None:
+        async with Bus.open(config) as bus:
+            report = await send_command(bus, Keys("pilot"), command_message(CommandKind.RESUME),
+                                        drones=[1], expect=[1])
+            assert report.seen == [1]
+
+    resumed_s = time.time()
+    asyncio.run(resume())
+    assert swarm.companion_exit(1, 150.0) == 0
+    assert "OFFBOARD" in modes_after(swarm, resumed_s)
+    assert any(e.startswith("resume: taking control") for e in control_events(swarm))
+    assert swarm.phases(1)[-3:] == ["return", "land", "landed"]
+    assert "mission ended: landed" in swarm.companion_output(1)
