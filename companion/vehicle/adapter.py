@@ -67,7 +67,6 @@ MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
-ARM_FORCE_MAGIC = 21196.0
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
@@ -476,7 +475,8 @@ class VehicleAdapter:
         return await self.commands.command_long(command, *params)
 
     async def arm(self, *, force: bool = False, confirm: bool = True) -> CommandAck:
-        """Arm; `force` skips the autopilot's pre-arm checks (magic 21196), for tests only.
+        """Arm; `force` skips the pre-arm checks (the strategy's magic: PX4 21196, ArduPilot 2989),
+        for tests only.
         Waits for the heartbeat to show the vehicle armed (NotConfirmed otherwise)."""
         return await self._arm_disarm(True, force=force, confirm=confirm)
 
@@ -486,8 +486,10 @@ class VehicleAdapter:
         return await self._arm_disarm(False, force=force, confirm=confirm)
 
     async def _arm_disarm(self, arm: bool, *, force: bool, confirm: bool) -> CommandAck:
+        strategy = self._require_strategy()
+        magic = strategy.force_arm_magic if arm else strategy.force_disarm_magic
         ack = await self.commands.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0,
-                                               ARM_FORCE_MAGIC if force else 0.0)
+                                               magic if force else 0.0)
         if confirm:
             what = "armed" if arm else "disarmed"
             try:

@@ -186,6 +186,10 @@ class AutopilotStrategy(ABC):
     """Telemetry this stack needs asked for beyond the common set (Hz)."""
     setpoint_before_offboard: bool = False
     """The stack accepts OFFBOARD only with a setpoint already streaming (PX4)."""
+    force_arm_magic: float = 21196.0
+    """ARM_DISARM param2 that skips the pre-arm checks when arming (tests only)."""
+    force_disarm_magic: float = 21196.0
+    """... and that disarms in the air."""
 
     @abstractmethod
     def decode_mode(self, custom_mode: int) -> FlightMode:
@@ -271,6 +275,7 @@ class ArduCopter(AutopilotStrategy):
 
     autopilot = Autopilot.ARDUPILOT
     extra_rates_hz: Mapping[str, float] = {"EKF_STATUS_REPORT": 2.0}
+    force_arm_magic = 2989.0  # AP_Arming: 2989 forces arming, 21196 forces disarming
     takeoff_wait_s = 60.0
 
     def decode_mode(self, custom_mode: int) -> FlightMode:
