@@ -75,6 +75,11 @@ class OwnershipOutput:
     event: str | None = None  # what changed, for the log
 
 
+def in_control(state: OwnershipState, mode: FlightMode) -> bool:
+    """The vehicle follows our setpoints: ours, and in OFFBOARD / GUIDED."""
+    return state.holder is ControlHolder.COMPANION and mode is FlightMode.OFFBOARD
+
+
 def _hand_over(state: OwnershipState, holder: ControlHolder, reason: str) -> OwnershipState:
     return replace(state, holder=holder, reason=reason)
 
@@ -111,9 +116,9 @@ def step(
         return state, OwnershipOutput(state.holder, in_control=False)
     state, event = _observe(state, inputs, config)
     state = replace(state, link_lost=False)
-    in_control = state.holder is ControlHolder.COMPANION and inputs.mode is FlightMode.OFFBOARD
-    if state.requesting or in_control or not inputs.wants_control:
-        return state, OwnershipOutput(state.holder, in_control, event=event)
+    ours = in_control(state, inputs.mode)
+    if state.requesting or ours or not inputs.wants_control:
+        return state, OwnershipOutput(state.holder, ours, event=event)
     if state.holder is ControlHolder.PILOT and not inputs.resume:
         return state, OwnershipOutput(state.holder, False, event=event)
     if state.holder is ControlHolder.FAILSAFE and not inputs.airborne:

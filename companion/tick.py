@@ -47,13 +47,13 @@ from companion.ownership import (
     OwnershipConfig,
     OwnershipInputs,
     OwnershipState,
+    in_control,
     released,
     took_control,
 )
 from companion.ownership import step as ownership_step
 from companion.perception.camera import CameraPointing, pointing_along_travel, pointing_at
 from companion.perception.detector import CameraFrame, Detection, Detector
-from companion.vehicle.autopilot import FlightMode
 from companion.vehicle.telemetry import VehicleState
 from swarmcore.logrecords import EventRecord, TickRecord
 from swarmcore.plan import Plan
@@ -170,7 +170,7 @@ class Ticker:
                 link_ok=inputs.link_ok,
                 ready=inputs.ready,
                 airborne=v.in_air,
-                in_control=self._in_control(inputs),
+                in_control=in_control(self.ownership, v.mode),
             ),
             patrol=flight.trajectory if flight is not None else None,
             peers=inputs.peers,
@@ -232,12 +232,6 @@ class Ticker:
             land=land,
             record=record,
             events=tuple(events),
-        )
-
-    def _in_control(self, inputs: TickInputs) -> bool:
-        return (
-            self.ownership.holder is ControlHolder.COMPANION
-            and inputs.vehicle.mode is FlightMode.OFFBOARD
         )
 
     def _build_flight(self, v: VehicleState, events: list[EventRecord], t_s: float) -> str | None:

@@ -16,8 +16,6 @@ companions see each other over zenoh on tcp/127.0.0.1 (no multicast).
 
 from __future__ import annotations
 
-import contextlib
-import json
 import socket
 import sys
 from collections.abc import Callable
@@ -28,7 +26,9 @@ from typing import Any
 from groundstation.processes import ProcessGroup, free_port
 from groundstation.scenario import VEHICLE_PARAMS
 from swarmcore.geodesy import LocalTangentPlane
+from swarmcore.logrecords import read_jsonl
 from swarmcore.plan import load_plan
+from tests.support.stubs import stub_argv
 from tests.support.waits import wait_until
 
 __all__ = ["Drone", "Swarm", "read_jsonl", "wait_until"]
@@ -37,17 +37,6 @@ __all__ = ["Drone", "Swarm", "read_jsonl", "wait_until"]
 def deploy_param_args(autopilot: str) -> list[str]:
     """`--param NAME=VALUE` for what deploy/ sets on a real drone (as `simulate` flies them)."""
     return [a for n, v in VEHICLE_PARAMS[autopilot].items() for a in ("--param", f"{n}={v:g}")]
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """Every complete JSON line of a log being written (a torn last line is skipped)."""
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        with contextlib.suppress(json.JSONDecodeError):
-            out.append(json.loads(line))
-    return out
 
 
 @dataclass
@@ -99,13 +88,13 @@ class Swarm:
 
     def start_stub(self, sysid: int, *extra: str) -> None:
         d = self.drones[sysid]
-        self.group.start(f"stub{sysid}", [
-            sys.executable, "-m", "sim_vehicle_stub", "--sysid", str(sysid),
-            "--autopilot", d.autopilot, "--link", d.stub_link, "--home", self.home_of(d),
-            "--speedup", str(self.speedup),
-            "--truth-log", str(self.logs / f"truth{sysid}.jsonl"),
-            *(deploy_param_args(d.autopilot) if d.deploy_params else []), *d.stub_args, *extra,
-        ])
+        self.group.start(f"stub{sysid}", stub_argv(
+            link=d.stub_link, autopilot=d.autopilot, home=self.home_of(d), sysid=sysid,
+            speedup=self.speedup,
+            extra=["--truth-log", str(self.logs / f"truth{sysid}.jsonl"),
+                   *(deploy_param_args(d.autopilot) if d.deploy_params else []),
+                   *d.stub_args, *extra],
+        ))
 
     def start_companions(self, *extra: str) -> None:
         for d in self.drones.values():

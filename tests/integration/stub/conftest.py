@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.integration.stub.stubproc import RawClient, StubProcess
+from tests.integration.stub.stubproc import RawClient
+from tests.support.stubs import StubProcess
 
 
 @pytest.fixture

@@ -9,18 +9,13 @@ from __future__ import annotations
 
 import os
 import random
-import subprocess
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
-
-from sim_vehicle_stub.truth import read_truth_log
 
 M = mavutil.mavlink
 PX4_OFFBOARD = 6 << 16
@@ -32,41 +27,6 @@ AP_GUIDED, AP_LOITER, AP_RTL, AP_LAND = 4, 5, 6, 9
 STARTUP_WALL_S = 20.0  # a stub process's start plus its readiness delay, on a loaded machine
 VELOCITY_YAWRATE_MASK = 1479
 POSITION_MASK = 3576
-
-
-class StubProcess:
-    """One `python -m sim_vehicle_stub` process; `stop()` ends it (and is idempotent)."""
-
-    def __init__(self, args: list[str], log_path: Path, truth_path: Path | None) -> None:
-        self.args = args
-        self.log_path = log_path
-        self.truth_path = truth_path
-        self._log = log_path.open("wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim_vehicle_stub", *args],
-            stdout=self._log, stderr=subprocess.STDOUT,
-        )
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=5)
-        self._log.close()
-        return self.proc.returncode
-
-    def output(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-    def truth(self) -> list[dict[str, Any]]:
-        assert self.truth_path is not None
-        return read_truth_log(self.truth_path)  # type: ignore[return-value]
 
 
 class RawClient:

@@ -32,7 +32,7 @@ from companion.vehicle import (
 from swarmcore.errors import CommandRejected, CommandTimeout
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
 from swarmcore.mavlink import mavlink2
-from tests.integration.vehicle.stubproc import stub_process
+from tests.support.stubs import stub_process
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
