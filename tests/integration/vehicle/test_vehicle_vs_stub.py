@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from companion.vehicle import (
+    Autopilot,
     CommandPolicy,
     FlightMode,
     LinkState,
@@ -72,6 +73,16 @@ async def fly(vehicle: VehicleAdapter, command: VelocityEnu, duration_s: float) 
         await vehicle.clock.sleep(0.05)
 
 
+async def climb(vehicle: VehicleAdapter, height_m: float) -> None:
+    """Arm and take off on NAV_TAKEOFF to `height_m` above home (ArduCopter takes off in GUIDED
+    only: the adapter does what it is told, the strategies know the order)."""
+    if vehicle.autopilot is Autopilot.ARDUPILOT:
+        await vehicle.set_mode(FlightMode.OFFBOARD)
+    await vehicle.arm()
+    await vehicle.takeoff(height_m)
+    await vehicle.wait_altitude(height_m, 60.0)
+
+
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
 async def test_flight_takeoff_velocity_rtl_land(
     autopilot: str, unused_udp_port: int, tmp_path: Path
@@ -93,9 +104,7 @@ async def test_flight_takeoff_velocity_rtl_land(
         assert (s.x_m, s.y_m) == pytest.approx((home_e, home_n), abs=0.5)
         assert not s.armed and not s.in_air
 
-        await vehicle.arm()
-        await vehicle.takeoff(10.0)
-        await vehicle.wait_altitude(10.0, 60.0)
+        await climb(vehicle, 10.0)
         await vehicle.start_offboard()
         assert vehicle.state().mode is FlightMode.OFFBOARD
 
@@ -148,9 +157,7 @@ async def test_link_cut_mid_flight_and_restored(
         running(config_for(unused_udp_port, tmp_path)) as vehicle,
     ):
         await vehicle.wait_ready(60.0)
-        await vehicle.arm()
-        await vehicle.takeoff(8.0)
-        await vehicle.wait_altitude(8.0, 60.0)
+        await climb(vehicle, 8.0)
         await vehicle.start_offboard()
         await fly(vehicle, VelocityEnu(1.0, 0.0, 0.0, 0.0), 1.0)
 
@@ -243,13 +250,12 @@ async def test_controller_stall_stops_the_stream_and_the_autopilot_failsafe_acts
     home, _ = home_at(0.0, 0.0)
     async with (
         stub_process(port=unused_udp_port, autopilot=autopilot, home=home, speedup=SPEEDUP,
+                     extra=("--param", "COM_OBL_RC_ACT=5") if autopilot == "px4" else (),
                      log_path=tmp_path / "stub.log"),
         running(config_for(unused_udp_port, tmp_path)) as vehicle,
     ):
         await vehicle.wait_ready(60.0)
-        await vehicle.arm()
-        await vehicle.takeoff(8.0)
-        await vehicle.wait_altitude(8.0, 60.0)
+        await climb(vehicle, 8.0)
         await vehicle.start_offboard()
         await fly(vehicle, VelocityEnu(2.0, 0.0, 0.0, 0.0), 3.0)
         assert vehicle.state().vx_m_s == pytest.approx(2.0, abs=0.4)
@@ -258,7 +264,8 @@ async def test_controller_stall_stops_the_stream_and_the_autopilot_failsafe_acts
         await vehicle.wait_for(lambda: vehicle.streamer.stats.stale_stops >= 1, 5.0,
                                "the stream to stop")
         sent = vehicle.streamer.stats.sent
-        # ...and the autopilot's own failsafe takes over: PX4 COM_OF_LOSS_T (1 s) -> hold,
+        # ...and the autopilot's own failsafe takes over: PX4 COM_OF_LOSS_T (1 s) -> hold
+        # (COM_OBL_RC_ACT 5, as deploy/ sets it),
         # ArduPilot GUID_TIMEOUT (3 s) -> stop and hover, still in GUIDED.
         if autopilot == "px4":
             await vehicle.wait_for(lambda: vehicle.state().mode is FlightMode.HOLD, 10.0,
@@ -284,9 +291,7 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
         running(config_for(unused_udp_port, tmp_path)) as vehicle,
     ):
         await vehicle.wait_ready(60.0)
-        await vehicle.arm()
-        await vehicle.takeoff(8.0)
-        await vehicle.wait_altitude(8.0, 60.0)
+        await climb(vehicle, 8.0)
         await vehicle.start_offboard()
         start = vehicle.state()
         rng = random.Random(5)
