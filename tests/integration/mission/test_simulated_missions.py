@@ -107,8 +107,11 @@ def test_a_false_positive_is_dismissed_and_a_stalled_companion_takes_control_bac
     inspect = [p for p, _ in drone2].index("inspect")
     assert drone2[inspect + 1][0] == "patrol" and "dismissed" in drone2[inspect + 1][1]
     assert ("return", "patrol finished") in drone2
-    # the stall tripped the autopilot's failsafe hold; the agent took the vehicle back
-    assert events(out, 3, "control_lost") and events(out, 3, "control_retake")
+    # the stall tripped the autopilot's failsafe hold (deploy/'s COM_OBL_RC_ACT Hold); the
+    # companion took the vehicle back
+    control = [str(e["detail"]) for e in events(out, 3, "control")]
+    assert any(c.startswith("failsafe hold after our setpoint stall") for c in control), control
+    assert any(c.endswith("taking control (failsafe)") for c in control), control
     assert ("return", "patrol finished") in phases(out, 3)
     assert summary["checks"]["all_surviving_drones_landed"]
     assert summary["coverage_fraction"] > 0.99
@@ -122,7 +125,8 @@ def test_a_killed_companion_and_a_killed_vehicle(tmp_path: Path) -> None:
     )
     finals = summary["final_states"]
     assert finals["1"]["landed"] is True and finals["1"]["companion_end"] == "landed"
-    # drone 2's vehicle failed safe on its own: PX4 holds when the setpoints stop
+    # drone 2's vehicle failed safe on its own: PX4 holds when the setpoints stop (deploy/'s
+    # COM_OBL_RC_ACT Hold; its default, without RC, is RTL)
     assert finals["2"]["mode"] == "AUTO.LOITER" and finals["2"]["armed"] is True
     assert finals["2"]["companion_end"].startswith("no end record")
     # drone 3's companion gave up on its vanished vehicle
