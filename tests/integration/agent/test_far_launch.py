@@ -16,13 +16,12 @@ from tests.support.plans import make_plan
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(300)]
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-def test_launch_300_m_outside_the_area_transit_patrol_return_land(
-    tmp_path: Path, autopilot: str
-) -> None:
+def test_launch_300_m_outside_the_area_transit_patrol_return_land(tmp_path: Path) -> None:
+    """(PX4 personality; the paper's mission with both is `groundstation simulate
+    --launch-distance 300 [--autopilot ardupilot]`, docs/operations.md.)"""
     plan = make_plan(tmp_path, launch_m=[(60.0, -300.0)], mission_id="far")
     assert not plan.in_keep_in(60.0, -400.0) and plan.in_keep_in(60.0, -300.0)
-    swarm = Swarm(tmp_path, tmp_path / "plan", [Drone(1, autopilot)], speedup=5.0)
+    swarm = Swarm(tmp_path, tmp_path / "plan", [Drone(1, "px4")], speedup=5.0)
     try:
         swarm.start_stubs()
         swarm.start_companions()

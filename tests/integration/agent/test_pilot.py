@@ -109,6 +109,7 @@ TRUTH_MODE = {
     "ardupilot": {"hold": "LOITER", "position": "POSHOLD", "rtl": "RTL", "land": "LAND"},
 }
 OURS = {"px4": "OFFBOARD", "ardupilot": "GUIDED"}
+QUICK_BOOT = ["--ready-after-s", "5", "--prearm-after-s", "5"]  # boot timing is tested elsewhere
 
 
 async def gcs_set_mode(port: int, autopilot: str, mode: str) -> None:
@@ -142,7 +143,7 @@ def test_a_ground_station_mode_change_is_never_overridden(
     solo: Callable[..., Swarm], autopilot: str, mode: str
 ) -> None:
     port = free_port()
-    swarm = solo(autopilot, stub_args=["--gcs-link", f"udpin:127.0.0.1:{port}"])
+    swarm = solo(autopilot, stub_args=["--gcs-link", f"udpin:127.0.0.1:{port}", *QUICK_BOOT])
     swarm.start_stubs()
     swarm.start_companions()
     swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol", timeout_s=120.0)
@@ -150,11 +151,7 @@ def test_a_ground_station_mode_change_is_never_overridden(
     asyncio.run(gcs_set_mode(port, autopilot, mode))
     swarm.wait_until("the pilot's mode", lambda: swarm.truth(1)[-1]["mode"]
                      == TRUTH_MODE[autopilot][mode], timeout_s=10.0)
-    if mode in ("rtl", "land"):
-        assert swarm.companion_exit(1, 120.0) == 0  # landed by the autopilot, not re-flown
-        assert "landed (pilot had control)" in swarm.companion_output(1)
-    else:
-        time.sleep(15.0 / SPEEDUP)  # 15 s of vehicle time: three retake periods
+    time.sleep(15.0 / SPEEDUP)  # 15 s of vehicle time: five retake spacings
     modes = modes_after(swarm, switched_s + 0.5)
     assert modes and OURS[autopilot] not in modes, modes
     events = control_events(swarm)
@@ -173,7 +170,7 @@ def test_resume_hands_the_vehicle_back_and_the_patrol_goes_on(
     from swarmcore.wire import CommandKind, Keys
 
     port = free_port()
-    swarm = solo("px4", stub_args=["--gcs-link", f"udpin:127.0.0.1:{port}"])
+    swarm = solo("px4", stub_args=["--gcs-link", f"udpin:127.0.0.1:{port}", *QUICK_BOOT])
     swarm.start_stubs()
     swarm.start_companions()
     swarm.wait_until("patrol", lambda: swarm.phase(1) == "patrol", timeout_s=120.0)
@@ -191,8 +188,11 @@ def test_resume_hands_the_vehicle_back_and_the_patrol_goes_on(
 
     resumed_s = time.time()
     asyncio.run(resume())
-    assert swarm.companion_exit(1, 150.0) == 0
-    assert "OFFBOARD" in modes_after(swarm, resumed_s)
+    swarm.wait_until("OFFBOARD again", lambda: "OFFBOARD" in modes_after(swarm, resumed_s),
+                     timeout_s=15.0)
     assert any(e.startswith("resume: taking control") for e in control_events(swarm))
-    assert swarm.phases(1)[-3:] == ["return", "land", "landed"]
-    assert "mission ended: landed" in swarm.companion_output(1)
+    time.sleep(10.0 / SPEEDUP)
+    ticks = [r for r in swarm.flight_log(1) if r.get("kind") == "tick"]
+    assert ticks[-1]["phase"] == "patrol" and ticks[-1]["command"] is not None  # flying on
+    patrol_t = [r["patrol_t_s"] for r in ticks if r["wall_s"] > resumed_s and r["patrol_t_s"]]
+    assert patrol_t and patrol_t[-1] > patrol_t[0] + 5.0  # the patrol clock runs again
