@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.report import RunLogs, coverage
+from groundstation.runlogs import RunLogs, coverage
 from tests.support.flight import Drone, Swarm
 from tests.support.plans import make_plan
 

@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from groundstation.report import RunLogs, write_report
+from groundstation.report import write_report
+from groundstation.runlogs import RunLogs
 from groundstation.scenario import Fault, SimulationSpec
 from groundstation.simulate import Simulation
 

@@ -12,14 +12,8 @@ import pytest
 import yaml
 
 from companion.flightlog import FlightLog
-from groundstation.report import (
-    RunLogs,
-    patrol_finished,
-    summarize,
-    summary_text,
-    target_reports,
-    write_report,
-)
+from groundstation.report import summarize, summary_text, write_report
+from groundstation.runlogs import RunLogs, patrol_finished, target_reports
 from sim_vehicle_stub.truth import TruthLog
 from swarmcore.errors import ConfigError
 from swarmcore.geodesy import LocalTangentPlane
