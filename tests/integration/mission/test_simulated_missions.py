@@ -85,7 +85,9 @@ def test_six_drones_two_targets_and_a_malformed_message_burst(tmp_path: Path) ->
         targets=[(50.0, 60.0), (450.0, 150.0)],
         recruit_distance_m=250.0,
         faults=[Fault.parse("garbage@60")],
+        autopilot="mixed",  # odd drones PX4, even ArduPilot, homes 950 m above sea level
     )
+    assert summary["checks"]["patrol_height_within_1_m"], summary["patrol_height_m"]
     identified = [t for t in summary["targets"] if t["identified_s"] is not None]
     assert sorted(t["true_name"] for t in identified) == ["target-1", "target-2"]
     assert all(t["error_m"] < 3.0 for t in identified)
