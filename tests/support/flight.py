@@ -16,9 +16,10 @@ companions see each other over zenoh on tcp/127.0.0.1 (no multicast).
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -146,3 +147,22 @@ class Swarm:
 
     def companion_output(self, sysid: int) -> str:
         return (self.logs / f"companion{sysid}.log").read_text(errors="replace")
+
+
+@contextlib.contextmanager
+def solo_swarms(
+    tmp_path: Path, plan_dir: Path, speedup: float
+) -> Iterator[Callable[..., Swarm]]:
+    """`make(autopilot, **drone)`: one-drone swarms flying `plan_dir`, all stopped at the end."""
+    swarms: list[Swarm] = []
+
+    def make(autopilot: str, **drone: Any) -> Swarm:
+        swarm = Swarm(tmp_path, plan_dir, [Drone(1, autopilot, **drone)], speedup=speedup)
+        swarms.append(swarm)
+        return swarm
+
+    try:
+        yield make
+    finally:
+        for swarm in swarms:
+            swarm.group.stop_all()

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from tests.support.flight import Drone, Swarm
+from tests.support.flight import Swarm, solo_swarms
 from tests.support.plans import make_plan
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
@@ -34,16 +34,8 @@ def plan_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture
 def solo(tmp_path: Path, plan_dir: Path) -> Iterator[Callable[..., Swarm]]:
-    swarms: list[Swarm] = []
-
-    def make(autopilot: str, **drone: Any) -> Swarm:
-        swarm = Swarm(tmp_path, plan_dir, [Drone(1, autopilot, **drone)], speedup=SPEEDUP)
-        swarms.append(swarm)
-        return swarm
-
-    yield make
-    for swarm in swarms:
-        swarm.group.stop_all()
+    with solo_swarms(tmp_path, plan_dir, SPEEDUP) as make:
+        yield make
 
 
 def _speed(record: dict[str, Any]) -> float:
