@@ -111,9 +111,10 @@ def test_a_false_positive_is_dismissed_and_a_stalled_companion_takes_control_bac
     assert drone2[inspect + 1][0] == "patrol" and "dismissed" in drone2[inspect + 1][1]
     assert ("return", "patrol finished") in drone2
     # the stall tripped the autopilot's failsafe hold (deploy/'s COM_OBL_RC_ACT Hold); the
-    # companion took the vehicle back
+    # companion took the vehicle back. Frozen for 7.5 s of vehicle time, the companion also
+    # finds its heartbeat watch expired when it wakes: the hold is then "after the link outage".
     control = [str(e["detail"]) for e in events(out, 3, "control")]
-    assert any(c.startswith("failsafe hold after our setpoint stall") for c in control), control
+    assert any(c.startswith("failsafe hold after") for c in control), control
     assert any(c.endswith("taking control (failsafe)") for c in control), control
     assert ("return", "patrol finished") in phases(out, 3)
     assert summary["checks"]["all_surviving_drones_landed"]
