@@ -53,7 +53,6 @@ class FlightPlan:
     home_xy_m: tuple[float, float]
     trajectory: Trajectory
     fence: Geofence
-    mission: MissionConfig
 
     @classmethod
     def build(cls, plan: Plan, config: AgentConfig, vehicle: VehicleHome) -> FlightPlan:
@@ -72,7 +71,6 @@ class FlightPlan:
             home_xy_m=home_xy_m,
             trajectory=entry.trajectory.shifted(home_z_m),
             fence=fence,
-            mission=mission_config(config, plan, keep_in),
         )
 
 

@@ -180,8 +180,7 @@ class Ticker:
             lost_teammates=inputs.lost,
             wall_unix_s=inputs.wall_unix_s,
         )
-        config = flight.mission if flight is not None else self.mission_config
-        self.mission, output = mission_step(self.mission, mission_in, config)
+        self.mission, output = mission_step(self.mission, mission_in, self.mission_config)
         self.last_output = output
         alerts, land = self._actions(t_s, output.actions, events)
 
