@@ -8,7 +8,14 @@ wait_for_start: true                       # take off only on the ground station
 control_rate_hz: 20
 state_rate_hz: 10
 ready_timeout_s: 120                       # real ArduCopter needs ~40 s for its EKF
-max_control_retakes: 3
+max_control_retakes: 3                     # retakes of the failsafe hold our own stall caused
+                                           # (px4-params.txt: COM_OBL_RC_ACT 5); a pilot's mode
+                                           # is never fought: `groundstation resume` gives it back
+envelope:                                  # the velocity envelope the controller saturates in;
+  max_horizontal_m_s: 8.0                  # keep it inside the autopilot's own limits (PX4
+  max_up_m_s: 2.5                          # MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN; ArduCopter
+  max_down_m_s: 1.5                        # WPNAV_SPEED, WPNAV_SPEED_UP/DN)
+  max_yaw_rate_rad_s: 1.0
 link_lost_exit_s: 120
 bus:                                       # zenoh: peers find each other on the mesh interface
   mode: peer
