@@ -241,6 +241,78 @@ class Metrics(_Model):
     )
 
 
+class VehicleProfile(_Model):
+    """A vehicle's energy figures (`deploy/vehicles/*.yaml`): what the planner's energy model
+    (`groundstation.planning.energy`) needs. The defaults are ArduCopter SITL's default quad
+    (3300 mAh `BATT_CAPACITY`, about 28 A in hover and cruise: 10 % every 40 s, docs/planning.md)
+    and its default climb and landing speeds (`WPNAV_SPEED_UP`, `WPNAV_SPEED_DN`, `LAND_SPEED`,
+    `LAND_ALT_LOW`)."""
+
+    name: str = Field("arducopter-sitl-quad", min_length=1)
+    capacity_mah: float = Field(3300.0, gt=0.0, description="battery capacity, mAh")
+    reserve_frac: float = Field(
+        0.2, ge=0.0, lt=1.0, description="share of the capacity kept in reserve on landing"
+    )
+    hover_current_a: float = Field(28.0, gt=0.0, description="current in hover, A")
+    cruise_current_a: float = Field(28.0, gt=0.0, description="current at cruise_speed_m_s, A")
+    cruise_speed_m_s: float = Field(
+        5.0, gt=0.0, description="the speed cruise_current_a was measured at, m/s"
+    )
+    climb_current_a: float = Field(28.0, gt=0.0, description="current while climbing, A")
+    climb_speed_m_s: float = Field(2.5, gt=0.0, description="take-off climb rate, m/s")
+    descent_current_a: float = Field(28.0, gt=0.0, description="current while descending, A")
+    descent_speed_m_s: float = Field(
+        1.5, gt=0.0, description="landing descent rate above land_slow_below_m, m/s"
+    )
+    land_speed_m_s: float = Field(
+        0.5, gt=0.0, description="final landing descent rate below land_slow_below_m, m/s"
+    )
+    land_slow_below_m: float = Field(
+        10.0, ge=0.0, description="height below which the landing slows to land_speed_m_s, m"
+    )
+    turn_current_a: float | None = Field(
+        None, gt=0.0, description="current while turning on the spot, A; None: hover_current_a"
+    )
+
+    @property
+    def usable_mah(self) -> float:
+        """What a flight may use: the capacity less the reserve."""
+        return self.capacity_mah * (1.0 - self.reserve_frac)
+
+
+class EnergyEstimate(_Model):
+    """A flight's time and charge from the planner's energy model (informative: the companion
+    measures its own consumption). `flight_time_s` is take-off climb + trajectory + landing;
+    `event_time_s` the allowance for the targets budgeted (Phase 2 and 3 detours), included in
+    `charge_mah`; `fits`: battery_share <= 1 - reserve_frac of the plan's vehicle profile."""
+
+    flight_time_s: float = Field(ge=0.0)
+    event_time_s: float = Field(0.0, ge=0.0)
+    charge_mah: float = Field(ge=0.0)
+    battery_share: float = Field(ge=0.0, description="charge_mah / capacity_mah")
+    fits: bool
+
+
+class Sortie(_Model):
+    """One flight of a drone whose patrol is split to fit its battery: take off, fly to
+    w(patrol_from_s), follow the trajectory to w(patrol_to_s), fly back to the launch point and
+    land (then a battery swap). The first sortie starts at the trajectory's start (its transit
+    out), the last ends at its end (its transit back); the others fly straight between the launch
+    point and the break point (round a no-fly zone where one is in the way), inside the keep-in."""
+
+    patrol_from_s: float = Field(description="mission time on the trajectory where it starts, s")
+    patrol_to_s: float = Field(description="mission time on the trajectory where it ends, s")
+    energy: EnergyEstimate
+
+    @model_validator(mode="after")
+    def _check_times(self) -> Sortie:
+        if not self.patrol_from_s < self.patrol_to_s:
+            raise ValueError(
+                f"sortie from {self.patrol_from_s} s does not end after it ({self.patrol_to_s} s)"
+            )
+        return self
+
+
 class Trajectory(_Model):
     """w(t) as knots; see the module docstring for the exact semantics."""
 
@@ -336,6 +408,13 @@ class DronePlan(_Model):
         ),
     )
     metrics: Metrics | None = None
+    energy: EnergyEstimate | None = Field(
+        None, description="the whole trajectory flown in one flight; None in older plans"
+    )
+    sorties: list[Sortie] = Field(
+        default_factory=list,
+        description="the trajectory split into flights that fit the battery; empty: one flight",
+    )
 
     @model_validator(mode="after")
     def _check_band(self) -> DronePlan:
@@ -349,6 +428,14 @@ class DronePlan(_Model):
                 raise ValueError(
                     f"patrol window {list(self.patrol_window_s)} is not inside the trajectory's "
                     f"[{traj.start_time_s}, {traj.end_time_s}]"
+                )
+        if self.sorties:
+            traj = self.trajectory
+            ends = [traj.start_time_s] + [s.patrol_to_s for s in self.sorties]
+            starts = [s.patrol_from_s for s in self.sorties] + [traj.end_time_s]
+            if any(abs(a - b) > 1e-3 for a, b in zip(ends, starts, strict=True)):
+                raise ValueError(
+                    "sorties must follow each other from the trajectory's start to its end"
                 )
         return self
 
@@ -366,6 +453,10 @@ class Plan(_Model):
             "everything the swarm may fly over, mission ENU metres, no holes (see the module "
             "docstring); None in plans written before it existed"
         ),
+    )
+    vehicle: VehicleProfile | None = Field(
+        None,
+        description="the vehicle profile the drones' energy estimates used; None in older plans",
     )
     drones: dict[int, DronePlan] = Field(min_length=1)
 

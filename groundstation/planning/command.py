@@ -15,10 +15,12 @@ from groundstation.planning.area_input import (
     parse_starts,
     read_geojson,
 )
+from groundstation.planning.energy import DEFAULT_PROFILE, load_profile
 from groundstation.planning.outputs import write_plan_directory
 from groundstation.planning.planner import PlanOptions, PlanResult, plan_local
 from swarmcore.errors import ConfigError, PlanError
 from swarmcore.geodesy import GeoPoint, parse_lat_lon_alt
+from swarmcore.plan import VehicleProfile
 
 logger = logging.getLogger(__name__)
 
@@ -111,6 +113,29 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument(
         "--frame-rate", type=float, default=d.camera_frame_rate_hz, help="detector rate, Hz"
     )
+    p.add_argument(
+        "--vehicle-profile",
+        type=Path,
+        help=(
+            "the drones' energy profile, YAML (deploy/vehicles/; default: ArduCopter SITL's "
+            "default quad, 3300 mAh, 28 A)"
+        ),
+    )
+    p.add_argument(
+        "--fit-battery",
+        choices=("warn", "sorties"),
+        default=d.fit_battery,
+        help=(
+            "a flight that does not fit the battery with its reserve: warn (default), or split "
+            "the drone's patrol into sorties that fit (an error if it cannot)"
+        ),
+    )
+    p.add_argument(
+        "--budget-targets",
+        type=int,
+        default=d.budget_targets,
+        help="targets each flight's energy budget allows for (Phase 2 and 3 detours; 0: none)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress, no summary table")
     p.set_defaults(func=run)
 
@@ -167,6 +192,43 @@ def summary_table(result: PlanResult) -> str:
     return "\n".join(rows)
 
 
+def energy_table(result: PlanResult) -> str:
+    """Per drone (and per sortie) the flight time, the events allowance, the charge and the
+    share of the battery, and whether it fits with the reserve."""
+    vehicle = result.plan.vehicle
+    assert vehicle is not None
+    head = (
+        f"{'drone':>5} {'flight':>7} {'events':>7} {'total':>7} {'charge mAh':>11} "
+        f"{'battery':>8} {'fits':>5}"
+    )
+    rows = [
+        f"energy: {vehicle.name}, {vehicle.capacity_mah:.0f} mAh, reserve "
+        f"{100 * vehicle.reserve_frac:.0f} % (flight: climb, trajectory, landing; events: the "
+        "targets budgeted)",
+        head,
+        "-" * len(head),
+    ]
+
+    def fmt(s: float) -> str:
+        return f"{int(s // 60)}:{int(s % 60):02d}"
+
+    for sysid, d in sorted(result.plan.drones.items()):
+        flights = [(str(sysid), d.energy)] if not d.sorties else []
+        flights += [(f"{sysid}.{i + 1}", s.energy) for i, s in enumerate(d.sorties)]
+        for name, e in flights:
+            assert e is not None
+            rows.append(
+                f"{name:>5} {fmt(e.flight_time_s):>7} {fmt(e.event_time_s):>7} "
+                f"{fmt(e.flight_time_s + e.event_time_s):>7} {e.charge_mah:11.0f} "
+                f"{100 * e.battery_share:7.1f}% {'yes' if e.fits else 'NO':>5}"
+            )
+    return "\n".join(rows)
+
+
+def _vehicle(path: Path | None) -> VehicleProfile:
+    return DEFAULT_PROFILE if path is None else load_profile(path)
+
+
 def _ground_alt(args: argparse.Namespace, origin: GeoPoint | None) -> float | None:
     """--ground-alt-m, or the ALT of --origin LAT,LON,ALT (both: they must agree), or None."""
     origin_alt = origin.alt_m if origin is not None and args.origin.count(",") == 2 else None
@@ -192,6 +254,7 @@ def _launch_points(args: argparse.Namespace) -> tuple[list[GeoPoint] | None, boo
 def run(args: argparse.Namespace) -> int:
     """Plan and write the plan directory; PlanError for any bad input (nothing written)."""
     t0 = time.monotonic()
+    vehicle = _vehicle(args.vehicle_profile)
     geo = read_geojson(args.area)
     try:
         origin: GeoPoint | None = parse_lat_lon_alt(args.origin) if args.origin else None
@@ -238,6 +301,9 @@ def run(args: argparse.Namespace) -> int:
         mission_id=args.mission_id,
         home_alt_tolerance_m=args.home_alt_tolerance,
         keep_in_margin_m=args.keep_in_margin,
+        vehicle=vehicle,
+        budget_targets=args.budget_targets,
+        fit_battery=args.fit_battery,
     )
     progress = _Progress(not args.quiet)
     result = plan_local(
@@ -254,8 +320,11 @@ def run(args: argparse.Namespace) -> int:
     out = write_plan_directory(result, local.plane, args.out, force=args.force)
     for line in warnings:  # after success: a failure stays one line
         print(f"groundstation plan: {line}", file=sys.stderr)
+    for line in result.warnings:
+        print(f"groundstation plan: warning: {line}", file=sys.stderr)
     if not args.quiet:
         print(summary_table(result))
+        print(energy_table(result))
         print(
             f"plan {result.plan.mission_id} for {n} drones written to {out} "
             f"in {time.monotonic() - t0:.2f} s"

@@ -26,6 +26,19 @@ from shapely.geometry.base import BaseGeometry
 
 from groundstation.planning.camera import Footprint, footprint
 from groundstation.planning.coverage import CoveragePath, plan_coverage, swept_area
+from groundstation.planning.energy import (
+    DEFAULT_PROFILE,
+    EventBudget,
+    Flight,
+    SortieContext,
+    climb_flight,
+    estimate,
+    event_flight,
+    knots_flight,
+    landing_flight,
+    sortie_transits,
+    split_sorties,
+)
 from groundstation.planning.partition import partition, polygons_of
 from groundstation.planning.routing import Point, Router
 from groundstation.planning.timing import knots_for_path, stop_time_s
@@ -33,12 +46,15 @@ from swarmcore.errors import PlanError
 from swarmcore.geodesy import MAX_TANGENT_PLANE_RADIUS_M, GeoPoint
 from swarmcore.plan import (
     DronePlan,
+    EnergyEstimate,
     Metrics,
     MissionParameters,
     Origin,
     Plan,
     PolygonENU,
+    Sortie,
     Trajectory,
+    VehicleProfile,
 )
 
 logger = logging.getLogger(__name__)
@@ -77,6 +93,13 @@ class PlanOptions:
     """The keep-in holds this much on either side of every transit leg."""
     max_launch_distance_m: float = 5000.0
     """A launch point further than this from the area is refused."""
+    vehicle: VehicleProfile = DEFAULT_PROFILE
+    """The drones' energy profile (capacity, currents, reserve): the plan's energy estimates."""
+    budget_targets: int = 1
+    """Targets budgeted per flight in the energy estimate (Phase 2 and 3 detours; 0: none)."""
+    fit_battery: str = "warn"
+    """'warn': a flight that does not fit the battery is a warning; 'sorties': such a drone's
+    trajectory is split into sorties that fit (PlanError if it cannot be)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +131,8 @@ class PlanResult:
     totals: Metrics
     no_fly: list[Polygon] = field(default_factory=list)
     keep_in: Polygon | None = None
+    warnings: list[str] = field(default_factory=list)
+    """Energy warnings (a flight that does not fit the battery), one line each."""
 
 
 def _check_options(opts: PlanOptions, fp: Footprint) -> None:
@@ -336,7 +361,10 @@ def plan_local(
         max(0.0, opts.altitude_m - opts.altitude_band_half_m),
         opts.altitude_m + opts.altitude_band_half_m,
     )
-    keep_in = _keep_in(area, [leg for d in drones for leg in d.transit_legs], opts)
+    energy = _energy(drones, window_of, flyable, opts, entry_router)
+    legs = [leg for d in drones for leg in d.transit_legs]
+    legs.extend(leg for e in energy.values() for leg in e.legs)
+    keep_in = _keep_in(area, legs, opts)
     plan = Plan(
         mission_id=opts.mission_id or uuid.uuid4().hex[:12],
         origin=Origin.from_geopoint(origin),
@@ -352,11 +380,103 @@ def plan_local(
                 trajectory=d.trajectory,
                 patrol_window_s=window_of[d.sysid],
                 metrics=d.metrics,
+                energy=energy[d.sysid].whole,
+                sorties=energy[d.sysid].sorties,
             )
             for d in drones
         },
+        vehicle=opts.vehicle,
     )
-    return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in)
+    warnings = [w for e in energy.values() for w in e.warnings]
+    return PlanResult(
+        plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in, warnings
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class _DroneEnergy:
+    whole: EnergyEstimate
+    sorties: list[Sortie]
+    legs: list[list[Point]]
+    warnings: list[str]
+
+
+def _diameter_m(poly: Polygon) -> float:
+    hull = np.asarray(poly.convex_hull.exterior.coords)
+    diffs = hull[:, None, :] - hull[None, :, :]
+    return float(np.sqrt((diffs**2).sum(axis=-1)).max())
+
+
+def _energy(
+    drones: list[DroneResult],
+    window_of: dict[int, tuple[float, float]],
+    flyable: Polygon,
+    opts: PlanOptions,
+    router: Router | None,
+) -> dict[int, _DroneEnergy]:
+    """Each drone's energy estimate and, with fit_battery 'sorties', its sorties."""
+    if opts.fit_battery not in ("warn", "sorties"):
+        raise PlanError(f"fit-battery must be 'warn' or 'sorties', got {opts.fit_battery!r}")
+    if opts.budget_targets < 0:
+        raise PlanError(f"targets budgeted must be 0 or more, got {opts.budget_targets}")
+    profile = opts.vehicle
+    rate_rad_s = math.radians(opts.orbit_rate_deg_s)
+    budget = EventBudget(
+        targets=opts.budget_targets,
+        reach_m=min(opts.recruit_distance_m, _diameter_m(flyable)),
+        speed_m_s=opts.cruise_speed_m_s,
+        orbit_s=2.0 * math.pi / rate_rad_s,
+        orbit_speed_m_s=opts.orbit_radius_m * rate_rad_s,
+    )
+    events = event_flight(profile, budget)
+    usable_pct = 100.0 * (1.0 - profile.reserve_frac)
+
+    def route(a: Point, b: Point) -> list[Point]:
+        return router.path(a, b) if router is not None else [a, b]
+
+    out: dict[int, _DroneEnergy] = {}
+    for d in drones:
+        knots = d.trajectory.knots
+        flight: Flight = (
+            climb_flight(profile, opts.altitude_m)
+            + knots_flight(profile, knots)
+            + landing_flight(profile, opts.altitude_m)
+        )
+        whole = estimate(profile, flight, events)
+        sorties: list[Sortie] = []
+        legs: list[list[Point]] = []
+        warnings: list[str] = []
+        if not whole.fits and opts.fit_battery == "sorties":
+            ctx = SortieContext(
+                profile=profile,
+                height_m=opts.altitude_m,
+                launch=d.start,
+                route=route,
+                speed_m_s=opts.cruise_speed_m_s,
+                accel_m_s2=opts.max_accel_m_s2,
+                yaw_rate_rad_s=math.radians(opts.yaw_rate_deg_s),
+                events=events,
+                patrol_window_s=window_of[d.sysid],
+            )
+            try:
+                sorties = split_sorties(ctx, knots)
+            except PlanError as exc:
+                raise PlanError(f"drone {d.sysid}: {exc}") from None
+            legs = sortie_transits(ctx, knots, sorties)
+        elif not whole.fits:
+            warnings.append(
+                f"drone {d.sysid}'s flight needs {100 * whole.battery_share:.0f} % of its "
+                f"{profile.capacity_mah:.0f} mAh battery ({_mmss(whole.flight_time_s)} of flight "
+                f"and {_mmss(whole.event_time_s)} for {opts.budget_targets} target(s)), more than "
+                f"the {usable_pct:.0f} % usable with the reserve: use a bigger pack "
+                "(--vehicle-profile), more drones, or --fit-battery sorties"
+            )
+        out[d.sysid] = _DroneEnergy(whole, sorties, legs, warnings)
+    return out
+
+
+def _mmss(time_s: float) -> str:
+    return f"{int(time_s // 60)}:{int(time_s % 60):02d}"
 
 
 def _flyable(area: Polygon, no_fly: list[Polygon]) -> tuple[BaseGeometry, Polygon]:
