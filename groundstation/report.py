@@ -24,6 +24,7 @@ import numpy as np
 from shapely.ops import unary_union
 
 from groundstation.figures import draw_figures
+from groundstation.flightquality import flight_quality, flight_quality_lines
 from groundstation.runlogs import (
     HEIGHT_TOLERANCE_M,
     RunLogs,
@@ -110,6 +111,7 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         "mission_time_s": round(logs.mission_end_s(), 2),
         "speedup": logs.speedup,
         "final_states": finals,
+        "flight_quality": flight_quality(logs),  # informative figures, not part of the checks
         "faults": info.get("faults", []),
         "checks": {
             "all_targets_identified": true_names <= matched,
@@ -159,6 +161,8 @@ def summary_text(summary: dict[str, Any]) -> str:
             for sysid, h in heights["by_drone"].items()
         )
     )
+    if "flight_quality" in summary:
+        lines.extend(flight_quality_lines(summary["flight_quality"]))
     for sysid, s in summary["final_states"].items():
         lines.append(f"drone {sysid}: {s}")
     for f in summary["faults"]:
