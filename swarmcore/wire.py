@@ -56,6 +56,7 @@ class Phase(StrEnum):
     LAND = "land"
     LANDED = "landed"
     LINK_LOST = "link_lost"  # the MAVLink link to its own autopilot is down
+    AWAIT_SWAP = "await_swap"  # landed home on energy, waiting for a fresh battery and RESUME
 
 
 class AlertKind(StrEnum):
@@ -79,6 +80,17 @@ class ControlHolder(StrEnum):
     PILOT = "pilot"  # a mode change the companion did not ask for: a pilot, a GCS, the
     # autopilot's own RTL / LAND; the companion keeps off until the operator resumes
     FAILSAFE = "failsafe"  # the autopilot's hold after the companion's own setpoint stall
+
+
+class PatrolProgress(BaseModel):
+    """How far along its patrol a drone is: the patrol clock's tau (companion.mission.types.
+    PatrolClock) of the plan's trajectory, from its start_time_s to end_time_s."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    tau_s: float = Field(description="patrol time reached (where it broke off, when paused)")
+    end_s: float = Field(description="the trajectory's end time: the patrol is done there")
+    done: bool = Field(default=False, description="the patrol is finished")
 
 
 MAX_POSE_AGE_S = 1.0
@@ -117,6 +129,9 @@ class DroneState(WireModel):
         default=0.0, ge=0.0, le=MAX_POSE_AGE_S, description="age of the pose when published"
     )
     control: ControlHolder = ControlHolder.NONE
+    patrol: PatrolProgress | None = Field(
+        default=None, description="patrol progress; absent from senders that do not report it"
+    )
 
 
 class DroneStatus(WireModel):
@@ -130,6 +145,7 @@ class DroneStatus(WireModel):
     target_id: TargetId | None = None
     control: ControlHolder = ControlHolder.NONE
     reason: str = Field(default="", max_length=200)
+    patrol: PatrolProgress | None = None
 
 
 class TargetAlert(WireModel):

@@ -4,7 +4,7 @@
 time-injected; `companion.mission.types` holds its data. docs/mission.md describes it.
 """
 
-from companion.mission.machine import ring_held, step
+from companion.mission.machine import restored, ring_held, step
 from companion.mission.types import (
     Action,
     Candidate,
@@ -45,6 +45,7 @@ __all__ = [
     "TeammateLostPolicy",
     "VehicleRequest",
     "VehicleStatus",
+    "restored",
     "ring_held",
     "step",
 ]

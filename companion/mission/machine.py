@@ -8,9 +8,11 @@ diagram and the definitions; in short:
 
     WAIT -> TAKEOFF -> PATROL <-> INSPECT (Phase 2) -> IDENTIFY (Phase 3) -> PATROL ...
     PATROL (patrol finished) -> RETURN -> LAND -> LANDED
-    any airborne phase: link lost -> LINK_LOST; abort -> LAND; return / low battery /
+    any airborne phase: link lost -> LINK_LOST; abort -> LAND; return / low energy /
     keep-in breach -> RETURN; critical battery -> LAND; teammate lost -> ring re-formed
     (or RETURN with TeammateLostPolicy.RETURN).
+    on energy: RETURN -> LAND -> AWAIT_SWAP (on the ground, fresh battery + operator's RESUME)
+    -> TAKEOFF -> PATROL from where it broke off.
 
 Whether the vehicle is the companion's to fly is not decided here but by `companion.ownership`
 (fed with the mission's objective): the machine only learns it (`VehicleStatus.in_control`).
@@ -30,6 +32,7 @@ from dataclasses import dataclass, field, replace
 from companion.control.formation import default_ring_radius_m
 from companion.control.references import orbit_reference
 from companion.control.types import Objective, OwnState, Reference, RingSpec, Target
+from companion.energy import HomeLeg, home_need_frac
 from companion.mission import targets as book
 from companion.mission.types import (
     Action,
@@ -77,6 +80,7 @@ class _Tick:
     inputs: MissionInputs
     config: MissionConfig
     actions: list[Action] = field(default_factory=list)
+    resume: bool = False  # the operator's RESUME came in this tick
 
     @property
     def t_s(self) -> float:
@@ -180,6 +184,7 @@ def _absorb_commands(state: MissionState, tick: _Tick) -> tuple[MissionState, bo
             tick.log("command", f"{command.kind.value}: {command.reason}")
             abort |= command.kind is CommandKind.ABORT
             go_home |= command.kind is CommandKind.RETURN
+            tick.resume |= command.kind is CommandKind.RESUME
     return state, abort, go_home
 
 
@@ -195,6 +200,10 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         if abort or go_home:
             return _enter(state, Phase.LANDED, tick, "mission cancelled before take-off")
         return state
+    if state.phase is Phase.AWAIT_SWAP:  # on the ground: a link loss (a swap reboots the
+        if abort or go_home:  # autopilot) only delays the resume
+            return _enter(state, Phase.LANDED, tick, "mission ended while awaiting a battery swap")
+        return state
     if state.phase is Phase.LINK_LOST:
         # held until the link is back (nothing reaches the vehicle before): abort wins
         if abort or go_home:
@@ -207,9 +216,10 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         lost = replace(before, link_lost_s=tick.t_s, before_link_loss=before)
         return _enter(lost, Phase.LINK_LOST, tick, "vehicle link lost")
     if not inputs.vehicle.airborne and state.phase in (_MISSION_WORK | {Phase.RETURN}):
-        return _enter(state, Phase.LANDED, tick, "the vehicle is on the ground")
+        return _enter(state, _grounded(state), tick, "the vehicle is on the ground")
     if abort and state.phase is not Phase.LAND:
         tick.request(VehicleRequest.LAND)
+        state = replace(state, swap_after_landing=False)
         return _enter(state, Phase.LAND, tick, "operator abort")
     battery = inputs.battery_frac
     if (
@@ -218,13 +228,16 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         and state.phase is not Phase.LAND
     ):
         tick.request(VehicleRequest.LAND)
+        state = replace(state, swap_after_landing=not state.patrol_done)
         return _enter(state, Phase.LAND, tick, f"critical battery {battery:.0%}")
     if state.phase in (Phase.RETURN, Phase.LAND):
         return state
     if go_home:
         return _go_home(state, tick, "operator return")
-    if battery is not None and battery <= config.return_battery_frac:
-        return _go_home(state, tick, f"low battery {battery:.0%}")
+    low_energy = _low_energy(state, tick)
+    if low_energy is not None:
+        state = replace(state, swap_after_landing=not state.patrol_done)
+        return _go_home(state, tick, low_energy)
     own = inputs.own
     if config.keep_in is not None and own is not None:
         inside_m, _, _ = config.keep_in.signed_distance_m(own.x_m, own.y_m)
@@ -238,6 +251,42 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         lost_ids = ", ".join(str(d) for d in inputs.lost_teammates)
         return _go_home(state, tick, f"teammate lost ({lost_ids})")
     return state
+
+
+def _low_energy(state: MissionState, tick: _Tick) -> str | None:
+    """Why the drone must go home now for its battery, or None.
+
+    With a measured drain: when what is left no longer covers the way home as RETURN flies it
+    (straight to home at the patrol height, then the descent) with the margin, plus the
+    reserve. Without one (no current reported, capacity not known yet): the fixed level."""
+    inputs, config = tick.inputs, tick.config
+    battery = inputs.battery_frac
+    if battery is None:
+        return None
+    drain, own, home = inputs.drain_frac_per_s, inputs.own, state.home
+    if drain is None or own is None or home is None:
+        if battery <= config.return_battery_frac:
+            return f"low battery {battery:.0%} (no measured drain: fixed level)"
+        return None
+    altitude_m = _patrol_altitude_m(inputs.patrol, state, own)
+    distance_m = math.dist(_own_xyz(own), (home[0], home[1], altitude_m))
+    leg = HomeLeg(config.return_speed_m_s, config.land_speed_m_s, config.energy_margin_frac,
+                  config.reserve_frac)
+    need = home_need_frac(drain, distance_m, altitude_m - home[2], leg)
+    if battery > need:
+        return None
+    return (f"low energy: {100 * battery:.0f} % left, {100 * need:.0f} % needed to get home "
+            f"with the {100 * config.reserve_frac:.0f} % reserve")
+
+
+def _grounded(state: MissionState) -> Phase:
+    """Where a drone on the ground goes: waiting for a fresh battery after an energy return."""
+    return Phase.AWAIT_SWAP if state.swap_after_landing else Phase.LANDED
+
+
+def restored(tau_s: float, reason: str) -> MissionState:
+    """A companion restarted with its patrol progress on disk: waiting for the swap's RESUME."""
+    return MissionState(phase=Phase.AWAIT_SWAP, patrol_clock=PatrolClock(tau_s), reason=reason)
 
 
 def _orphan_suspicions(state: MissionState, lost: tuple[int, ...]) -> MissionState:
@@ -345,6 +394,7 @@ def _patrol(state: MissionState, tick: _Tick) -> _Result:
         pending = _next_pending(state, own)
         if pending is not None:
             return _start_inspection(state, tick, pending)
+        state = replace(state, patrol_done=True)
         return _go_home_now(state, tick, "patrol finished")
     (x_m, y_m, z_m, yaw_rad), (vx, vy, vz, yaw_rate) = patrol.sample(tau_s)
     reference = Reference(x_m, y_m, z_m, vx, vy, vz, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
@@ -788,9 +838,48 @@ def _return(state: MissionState, tick: _Tick) -> _Result:
 
 def _land(state: MissionState, tick: _Tick) -> _Result:
     if not tick.inputs.vehicle.airborne and tick.t_s > state.since_s:
-        state = _enter(state, Phase.LANDED, tick, "on the ground")
-        return state, MissionOutput(Phase.LANDED, None)
+        phase = _grounded(state)
+        state = _enter(state, phase, tick, "on the ground")
+        return state, MissionOutput(phase, None, patrol_time_s=_tau_paused(state))
     return state, MissionOutput(Phase.LAND, None)
+
+
+def _tau_paused(state: MissionState) -> float | None:
+    return state.patrol_clock.tau_paused_s if state.patrol_clock is not None else None
+
+
+def _await_swap(state: MissionState, tick: _Tick) -> _Result:
+    """On the ground after an energy return: resumes on the operator's RESUME only (a person
+    has just swapped the battery next to the propellers), and only with a fresh battery."""
+    inputs, config = tick.inputs, tick.config
+    tau_s = _tau_paused(state)
+    idle = MissionOutput(Phase.AWAIT_SWAP, None, patrol_time_s=tau_s)
+    if not tick.resume:
+        return state, idle
+    battery = inputs.battery_frac
+    why = None
+    if not (inputs.vehicle.link_ok and inputs.vehicle.ready):
+        why = "vehicle not ready"
+    elif inputs.vehicle.airborne:
+        why = "vehicle not on the ground"
+    elif inputs.own is None or inputs.patrol is None:
+        why = "no position or no plan"
+    elif battery is None or battery < config.resume_battery_frac:
+        shown = "unknown" if battery is None else f"{100 * battery:.0f} %"
+        why = f"battery {shown}, resume needs {100 * config.resume_battery_frac:.0f} %"
+    if why is not None:
+        tick.log("resume", f"resume refused: {why}")
+        return state, idle
+    assert inputs.own is not None and inputs.patrol is not None
+    clock = state.patrol_clock or PatrolClock(inputs.patrol.start_time_s)
+    state = replace(
+        state, home=_own_xyz(inputs.own), patrol_clock=clock.pause(tick.t_s),
+        swap_after_landing=False,
+    )
+    reason = f"operator resume, battery {100 * (battery or 0.0):.0f} %: patrol from tau = " \
+        f"{clock.tau_paused_s:.1f} s"
+    state = _enter(state, Phase.TAKEOFF, tick, reason)
+    return _takeoff(state, tick)
 
 
 def _landed(state: MissionState, tick: _Tick) -> _Result:
@@ -806,7 +895,7 @@ def _link_lost(state: MissionState, tick: _Tick) -> _Result:
     out_s = tick.t_s - state.link_lost_s
     restored = replace(before, targets=state.targets, link_lost_s=None, before_link_loss=None)
     if not inputs.vehicle.airborne:
-        phase = Phase.WAIT if before.phase is Phase.TAKEOFF else Phase.LANDED
+        phase = Phase.WAIT if before.phase is Phase.TAKEOFF else _grounded(restored)
         return _enter(restored, phase, tick, f"link back after {out_s:.1f} s, on the ground"), (
             MissionOutput(phase, None)
         )
@@ -860,5 +949,6 @@ _PHASES: dict[Phase, Callable[[MissionState, _Tick], _Result]] = {
     Phase.RETURN: _return,
     Phase.LAND: _land,
     Phase.LANDED: _landed,
+    Phase.AWAIT_SWAP: _await_swap,
     Phase.LINK_LOST: _link_lost,
 }

@@ -70,8 +70,13 @@ class MissionConfig:
     takeoff_timeout_s: float = 90.0
     rejoin_tolerance_m: float = 2.0  # resume w(t) once this close to where it left it
     home_tolerance_m: float = 2.0
-    return_battery_frac: float = 0.25
-    land_battery_frac: float = 0.12
+    return_battery_frac: float = 0.25  # fallback only: no measured drain (no current, capacity)
+    land_battery_frac: float = 0.12  # critical: land where it is (backstop)
+    reserve_frac: float = 0.2  # of a full pack, left on landing home (the energy rule)
+    return_speed_m_s: float = 5.0  # RETURN's GOTO cruise (ControllerParams.goto_cruise_speed_m_s)
+    land_speed_m_s: float = 0.5  # the autopilot's final descent (ArduCopter LAND_SPEED)
+    energy_margin_frac: float = 0.25  # on the time home
+    resume_battery_frac: float = 0.9  # after a swap: fresh enough on the ground to resume
     keep_in: PolygonArea | None = None
     keep_in_margin_m: float = 0.0  # breach when further than this outside keep_in
     link_resume_s: float = 30.0  # link back within this: resume; later: return
@@ -101,6 +106,16 @@ class MissionConfig:
             raise ValueError("MissionConfig.confirm_ratio must be in (0, 1]")
         if not 0.0 <= self.land_battery_frac <= self.return_battery_frac <= 1.0:
             raise ValueError("need 0 <= land_battery_frac <= return_battery_frac <= 1")
+        if not 0.0 <= self.reserve_frac < 1.0:
+            raise ValueError(f"MissionConfig.reserve_frac must be in [0, 1): {self.reserve_frac}")
+        if not 0.0 < self.resume_battery_frac <= 1.0:
+            raise ValueError("MissionConfig.resume_battery_frac must be in (0, 1]")
+        for name in ("return_speed_m_s", "land_speed_m_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"MissionConfig.{name} must be > 0, got {value}")
+        if not (math.isfinite(self.energy_margin_frac) and self.energy_margin_frac >= 0.0):
+            raise ValueError("MissionConfig.energy_margin_frac must be >= 0")
 
     @classmethod
     def from_plan(
@@ -145,6 +160,7 @@ class MissionInputs:
     t_s: float
     own: OwnState | None = None
     battery_frac: float | None = None
+    drain_frac_per_s: float | None = None  # measured drain (companion.energy); None: unknown
     vehicle: VehicleStatus = VehicleStatus()
     patrol: PatrolTrajectory | None = None  # None while there is no plan
     peers: Mapping[int, DroneState] = field(default_factory=dict)  # fresh teammates only
@@ -265,6 +281,8 @@ class MissionState:
     before_link_loss: MissionState | None = None
     reason: str = ""  # why the current phase was entered (failsafes, commands)
     held_command: CommandKind | None = None  # an operator command received while link lost
+    swap_after_landing: bool = False  # returned (or landed) on energy: AWAIT_SWAP once down
+    patrol_done: bool = False  # the patrol reached the trajectory's end
 
 
 @dataclass(frozen=True, slots=True)

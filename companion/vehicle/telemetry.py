@@ -93,6 +93,9 @@ class VehicleState:
     battery_remaining_frac: float | None
     battery_voltage_v: float | None
     home: GeoPoint | None = None  # HOME_POSITION: altitude above mean sea level
+    battery_current_a: float | None = None  # SYS_STATUS / BATTERY_STATUS current_battery
+    battery_consumed_mah: float | None = None  # BATTERY_STATUS current_consumed
+    battery_time_s: float = -math.inf  # when the last battery reading arrived
 
     @property
     def in_air(self) -> bool:
@@ -141,6 +144,9 @@ class TelemetryTracker:
         self.sys_status_seen = False
         self.battery_remaining_frac: float | None = None
         self.battery_voltage_v: float | None = None
+        self.battery_current_a: float | None = None
+        self.battery_consumed_mah: float | None = None
+        self.battery_time_s = -math.inf
         self.gps_fix_type: int | None = None
         self.ekf_flags: int | None = None
         self.home: GeoPoint | None = None
@@ -207,10 +213,23 @@ class TelemetryTracker:
             self.battery_remaining_frac = min(1.0, msg.battery_remaining / 100.0)
         if msg.voltage_battery not in (0, 0xFFFF):
             self.battery_voltage_v = msg.voltage_battery / 1000.0
+        self._battery_current(int(msg.current_battery), now_s)
 
     def on_battery_status(self, msg: MAVLinkMessage, now_s: float) -> None:
+        """BATTERY_STATUS (the first battery, id 0): remaining, current, consumed charge."""
+        if int(msg.id) != 0:
+            return
         if msg.battery_remaining >= 0:
             self.battery_remaining_frac = min(1.0, msg.battery_remaining / 100.0)
+        if msg.current_consumed >= 0:  # -1: not measured
+            self.battery_consumed_mah = float(msg.current_consumed)
+        self._battery_current(int(msg.current_battery), now_s)
+
+    def _battery_current(self, current_ca: int, now_s: float) -> None:
+        """current_battery in cA; -1 when the autopilot does not measure it."""
+        if current_ca >= 0:
+            self.battery_current_a = current_ca / 100.0
+            self.battery_time_s = now_s
 
     def on_extended_sys_state(self, msg: MAVLinkMessage, now_s: float) -> None:
         try:
@@ -287,6 +306,9 @@ class TelemetryTracker:
             battery_remaining_frac=self.battery_remaining_frac,
             battery_voltage_v=self.battery_voltage_v,
             home=self.home,
+            battery_current_a=self.battery_current_a,
+            battery_consumed_mah=self.battery_consumed_mah,
+            battery_time_s=self.battery_time_s,
         )
 
     def readiness(self, wall_s: float, *, position_max_age_s: float = 2.0) -> Readiness:
