@@ -8,8 +8,8 @@ from __future__ import annotations
 import logging
 
 from sim_vehicle_stub.modes import enter_mode, set_armed
-from sim_vehicle_stub.personality import Behaviour
-from sim_vehicle_stub.state import Vehicle
+from sim_vehicle_stub.personality import Behaviour, Refusal
+from sim_vehicle_stub.state import Vehicle, finite
 from sim_vehicle_stub.telemetry import statustext
 from swarmcore.frames import ned_to_enu
 from swarmcore.mavlink import MAVLinkMessage, mavlink2
@@ -75,9 +75,7 @@ def battery_failsafe(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
         low = v.battery_remaining() <= v.params["BAT_CRIT_THR"]
         action = "rtl"
     else:
-        remaining_mah = v.battery_capacity_mah() - v.consumed_mah
-        low = (v.params["BATT_LOW_MAH"] > 0
-               and remaining_mah <= v.params["BATT_LOW_MAH"])
+        low = ardupilot_low_capacity(v) or ardupilot_low_voltage(v, now_s)
         act = int(v.params["BATT_FS_LOW_ACT"])
         action = {1: "land", 2: "rtl"}.get(act, "none")
     if not low:
@@ -91,6 +89,44 @@ def battery_failsafe(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
         enter_mode(v, v.personality.mode_by_name(v.personality.land_mode), now_s,
                    "low battery")
     return out
+
+
+def ardupilot_low_capacity(v: Vehicle) -> bool:
+    """AP_BattMonitor_Backend::check_failsafe_types: remaining mAh at or below BATT_LOW_MAH."""
+    remaining_mah = v.battery_capacity_mah() - v.consumed_mah
+    return v.params["BATT_LOW_MAH"] > 0 and remaining_mah <= v.params["BATT_LOW_MAH"]
+
+
+def ardupilot_low_voltage(v: Vehicle, now_s: float) -> bool:
+    """AP_BattMonitor_Backend::update_failsafes: the voltage below BATT_LOW_VOLT for
+    BATT_LOW_TIMER seconds (the raw voltage, BATT_FS_VOLTSRC 0)."""
+    threshold_v = v.params["BATT_LOW_VOLT"]
+    if threshold_v <= 0 or v.battery_voltage_v() >= threshold_v:
+        v.low_voltage_since_s = None
+        return False
+    if v.low_voltage_since_s is None:
+        v.low_voltage_since_s = now_s
+    return now_s - v.low_voltage_since_s >= v.params["BATT_LOW_TIMER"]
+
+
+def battery_reset(v: Vehicle, mask: float, percentage: float) -> Refusal:
+    """ArduPilot MAV_CMD_BATTERY_RESET (GCS_MAVLINK::handle_command_battery_reset ->
+    AP_BattMonitor::reset_remaining_mask -> AP_BattMonitor_Backend::reset_remaining): the
+    monitors in the mask get consumed mAh = (100 - percentage) % of BATT_CAPACITY, the
+    percentage clipped to 0..100, and their failsafe state is re-evaluated. Armed or not: no
+    check refuses it. The stub has one monitor (bit 0); a mask without it changes nothing and
+    is ACCEPTED, as the loop over the existing instances does. In the stub the pack is the
+    monitor: the reset is the swap itself (a fresh pack, then the command)."""
+    if not finite(mask, percentage):
+        return Refusal.FAILED
+    if int(mask) & 1:
+        v.battery.capacity_mah = v.battery_capacity_mah()
+        v.battery.reset(percentage)
+        v.low_voltage_since_s = None
+        if not ardupilot_low_capacity(v):
+            v.low_battery_latched = False
+        _log.info("battery reset to %.0f %%", min(100.0, max(0.0, percentage)))
+    return Refusal.ACCEPTED
 
 
 def fence_check(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:

@@ -8,8 +8,17 @@ from north, as MAVLink reports it.
 Model:
 - The commanded velocity (a velocity target, or a proportional pull towards a position target,
   slowed so the vehicle can stop at it) is clipped to the horizontal and vertical speed limits.
-- The velocity follows it as a first-order lag with time constant `velocity_tau_s`, with the
-  change per step clipped to `max_accel_m_s2`; the yaw rate likewise to `max_yaw_rate_rad_s`.
+- The velocity follows it through a response model, one per autopilot (docs/stub.md, "Velocity
+  response", for the figures and their sources):
+  `ShapedResponse` (ArduCopter): the target velocity is shaped by the position controller's
+  jerk-limited kinematic path (acceleration WPNAV_ACCEL, jerk PSC_JERK_XY; vertically
+  WPNAV_ACCEL_Z, PSC_JERK_Z), which the vehicle then tracks with a small lag;
+  `PidResponse` (PX4): the velocity controller's PID (MPC_XY_VEL_P/I/D_ACC, MPC_Z_VEL_P/I/D_ACC)
+  commands an acceleration, limited by the tilt (MPC_TILTMAX_AIR), reached with a thrust lag,
+  against the linear drag of PX4 SITL's SIH airframe (SIH_KDV / SIH_MASS).
+  Without one (`response=None`): a first-order lag with time constant `velocity_tau_s`, the
+  change per step clipped to `max_accel_m_s2`. The yaw rate is a first-order lag limited to
+  `max_yaw_rate_rad_s`.
 - Ground contact: the vehicle cannot go below down_m = 0; on the ground it does not slide and
   leaves only when commanded up with the motors on. With the motors off it falls (at most at
   `fall_speed_m_s`) and stays on the ground.
@@ -145,6 +154,111 @@ class WindModel:
         )
 
 
+@dataclass(frozen=True, slots=True)
+class ShapedResponse:
+    """ArduCopter GUIDED velocity: AC_PosControl's jerk-limited shaping, then a tracking lag."""
+
+    accel_xy_m_s2: float = 2.5  # WPNAV_ACCEL 250 cm/s/s
+    jerk_xy_m_s3: float = 5.0  # PSC_JERK_XY
+    accel_z_m_s2: float = 1.0  # WPNAV_ACCEL_Z 100 cm/s/s
+    jerk_z_m_s3: float = 5.0  # PSC_JERK_Z
+    lag_s: float = 0.1  # the vehicle's tracking of the shaped target (fit to SITL)
+
+    def __post_init__(self) -> None:
+        _check_positive(self)
+
+    @property
+    def braking_m_s2(self) -> float:
+        return self.accel_xy_m_s2
+
+
+@dataclass(frozen=True, slots=True)
+class PidResponse:
+    """PX4 offboard velocity: the velocity PID commands an acceleration against drag."""
+
+    p_xy_1_s: float = 1.8  # MPC_XY_VEL_P_ACC
+    i_xy_1_s2: float = 0.4  # MPC_XY_VEL_I_ACC
+    d_xy: float = 0.2  # MPC_XY_VEL_D_ACC (on the measured acceleration)
+    p_z_1_s: float = 4.0  # MPC_Z_VEL_P_ACC
+    i_z_1_s2: float = 2.0  # MPC_Z_VEL_I_ACC
+    d_z: float = 0.0  # MPC_Z_VEL_D_ACC
+    max_accel_xy_m_s2: float = 9.81  # g tan(MPC_TILTMAX_AIR 45 deg)
+    max_accel_z_m_s2: float = 9.81  # thrust margin (not a PX4 parameter)
+    drag_1_s: float = 1.0  # SIH_KDV 1.0 N/(m/s) / SIH_MASS 1.0 kg
+    thrust_lag_s: float = 0.1  # attitude and thrust response (not a PX4 parameter)
+
+    def __post_init__(self) -> None:
+        _check_positive(self, zero_ok=("d_xy", "d_z", "i_xy_1_s2", "i_z_1_s2", "drag_1_s"))
+
+    @property
+    def braking_m_s2(self) -> float:
+        return min(self.max_accel_xy_m_s2, 3.0)
+
+
+Response = ShapedResponse | PidResponse
+
+
+def _check_positive(obj: object, zero_ok: tuple[str, ...] = ()) -> None:
+    for name in obj.__dataclass_fields__:  # type: ignore[attr-defined]
+        value = getattr(obj, name)
+        ok = value >= 0.0 if name in zero_ok else value > 0.0
+        if not (math.isfinite(value) and ok):
+            raise ValueError(f"response figure {name} must be finite and > 0, got {value}")
+
+
+def sqrt_controller(error: float, gain: float, second_order_limit: float, dt_s: float) -> float:
+    """A correction that is `gain * error` near zero and grows as the square root beyond, so that
+    closing `error` never needs more than `second_order_limit` of its derivative (the shape of
+    ArduPilot's AP_Math sqrt_controller); never more than closes the error within dt_s."""
+    linear_m = second_order_limit / (gain * gain)
+    magnitude = abs(error)
+    if magnitude > linear_m:
+        out = math.sqrt(2.0 * second_order_limit * (magnitude - linear_m / 2.0))
+    else:
+        out = gain * magnitude
+    if dt_s > 0.0:
+        out = min(out, magnitude / dt_s)
+    return math.copysign(out, error)
+
+
+@dataclass(slots=True)
+class _ResponseState:
+    """The controller's internal state (shaped target and its acceleration; PID integrals;
+    achieved acceleration), NED."""
+
+    shaped_v: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    shaped_a: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    accel: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def reset(self, velocity: Vec3) -> None:
+        self.shaped_v = list(velocity)
+        self.shaped_a = [0.0, 0.0, 0.0]
+        self.integral = [0.0, 0.0, 0.0]
+        self.accel = [0.0, 0.0, 0.0]
+
+
+def _shape_axis_group(resp_v: list[float], resp_a: list[float], want: tuple[float, ...],
+                      axes: tuple[int, ...], accel_max: float, jerk_max: float,
+                      dt_s: float) -> None:
+    """Move the shaped velocity on `axes` towards `want` on a jerk-limited path (as a vector)."""
+    err = [want[i] - resp_v[a] for i, a in enumerate(axes)]
+    err_norm = math.sqrt(sum(e * e for e in err))
+    if err_norm > 1e-12:
+        mag = min(accel_max, sqrt_controller(err_norm, jerk_max / accel_max, jerk_max, 0.0))
+        target = [e / err_norm * mag for e in err]
+    else:
+        target = [0.0 for _ in err]
+    da = [t - resp_a[a] for t, a in zip(target, axes, strict=True)]
+    da_norm = math.sqrt(sum(d * d for d in da))
+    da_max = jerk_max * dt_s
+    if da_norm > da_max:
+        da = [d * da_max / da_norm for d in da]
+    for d, a in zip(da, axes, strict=True):
+        resp_a[a] += d
+        resp_v[a] += resp_a[a] * dt_s
+
+
 def _clip_norm_xy(vn: float, ve: float, limit: float) -> tuple[float, float]:
     norm = math.hypot(vn, ve)
     if norm > limit:
@@ -160,10 +274,65 @@ class Kinematics:
         limits: KinematicLimits | None = None,
         wind: WindModel | None = None,
         state: VehicleState | None = None,
+        response: Response | None = None,
     ) -> None:
         self.limits = limits or KinematicLimits()
         self.wind = wind
         self.state = state or VehicleState()
+        self.response = response
+        self._rs = _ResponseState()
+        self._rs.reset(self.state.velocity_ned_m_s)
+
+    def stopping_lead_s(self, speed_m_s: float) -> float:
+        """How far ahead (in seconds of the current velocity) the vehicle comes to rest."""
+        r = self.response
+        if isinstance(r, ShapedResponse):
+            return r.lag_s + r.accel_xy_m_s2 / (2.0 * r.jerk_xy_m_s3) + speed_m_s / (
+                2.0 * r.accel_xy_m_s2)
+        if isinstance(r, PidResponse):
+            return r.thrust_lag_s + 1.0 / (r.p_xy_1_s + r.drag_1_s)
+        return self.limits.velocity_tau_s + speed_m_s / (2.0 * self.limits.max_accel_m_s2)
+
+    def _respond(self, want: Vec3, dt_s: float) -> Vec3:
+        """The velocity after dt_s of the response model towards `want` (no wind, in the air)."""
+        s = self.state
+        v = s.velocity_ned_m_s
+        r = self.response
+        rs = self._rs
+        if isinstance(r, ShapedResponse):
+            _shape_axis_group(rs.shaped_v, rs.shaped_a, want[:2], (0, 1), r.accel_xy_m_s2,
+                              r.jerk_xy_m_s3, dt_s)
+            _shape_axis_group(rs.shaped_v, rs.shaped_a, want[2:], (2,), r.accel_z_m_s2,
+                              r.jerk_z_m_s3, dt_s)
+            alpha = 1.0 - math.exp(-dt_s / r.lag_s)
+            vn, ve, vd = (vi + (t - vi) * alpha for vi, t in zip(v, rs.shaped_v, strict=True))
+            return (vn, ve, vd)
+        assert isinstance(r, PidResponse)
+        gains = ((r.p_xy_1_s, r.i_xy_1_s2, r.d_xy),) * 2 + ((r.p_z_1_s, r.i_z_1_s2, r.d_z),)
+        setpoint = [0.0, 0.0, 0.0]
+        for axis in range(3):
+            kp, ki, kd = gains[axis]
+            err = want[axis] - v[axis]
+            rs.integral[axis] += err * dt_s
+            setpoint[axis] = kp * err + ki * rs.integral[axis] - kd * rs.accel[axis]
+        # the tilt limits the horizontal acceleration (as a vector); anti-windup: the integral
+        # does not grow while the output saturates
+        norm_xy = math.hypot(setpoint[0], setpoint[1])
+        if norm_xy > r.max_accel_xy_m_s2:
+            k = r.max_accel_xy_m_s2 / norm_xy
+            setpoint[0] *= k
+            setpoint[1] *= k
+            for axis in (0, 1):
+                rs.integral[axis] -= (want[axis] - v[axis]) * dt_s
+        if abs(setpoint[2]) > r.max_accel_z_m_s2:
+            setpoint[2] = math.copysign(r.max_accel_z_m_s2, setpoint[2])
+            rs.integral[2] -= (want[2] - v[2]) * dt_s
+        beta = 1.0 - math.exp(-dt_s / r.thrust_lag_s)
+        out = []
+        for axis in range(3):
+            rs.accel[axis] += (setpoint[axis] - rs.accel[axis]) * beta
+            out.append(v[axis] + (rs.accel[axis] - r.drag_1_s * v[axis]) * dt_s)
+        return (out[0], out[1], out[2])
 
     def desired_velocity(self, command: MotionCommand) -> Vec3:
         """The clipped velocity the command asks for, from the current state."""
@@ -227,17 +396,23 @@ class Kinematics:
             # resting on the ground: no sliding, no yawing
             self.state = replace(s, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, yaw_rate_rad_s=0.0,
                                  down_m=0.0)
+            self._rs.reset((0.0, 0.0, 0.0))
             if self.wind is not None:
                 self.wind.step(dt_s)
             return
-        alpha = 1.0 - math.exp(-dt_s / lim.velocity_tau_s)
-        dvn, dve, dvd = ((w - v) * alpha for w, v in zip(want, s.velocity_ned_m_s, strict=True))
-        dv_norm = math.sqrt(dvn * dvn + dve * dve + dvd * dvd)
-        dv_max = lim.max_accel_m_s2 * dt_s if motors_on else 9.81 * dt_s
-        if dv_norm > dv_max:
-            k = dv_max / dv_norm
-            dvn, dve, dvd = dvn * k, dve * k, dvd * k
-        vn, ve, vd = s.vn_m_s + dvn, s.ve_m_s + dve, s.vd_m_s + dvd
+        if motors_on and self.response is not None:
+            vn, ve, vd = self._respond(want, dt_s)
+        else:
+            alpha = 1.0 - math.exp(-dt_s / lim.velocity_tau_s)
+            dvn, dve, dvd = ((w - v) * alpha
+                             for w, v in zip(want, s.velocity_ned_m_s, strict=True))
+            dv_norm = math.sqrt(dvn * dvn + dve * dve + dvd * dvd)
+            dv_max = lim.max_accel_m_s2 * dt_s if motors_on else 9.81 * dt_s
+            if dv_norm > dv_max:
+                k = dv_max / dv_norm
+                dvn, dve, dvd = dvn * k, dve * k, dvd * k
+            vn, ve, vd = s.vn_m_s + dvn, s.ve_m_s + dve, s.vd_m_s + dvd
+            self._rs.reset((vn, ve, vd))
         beta = 1.0 - math.exp(-dt_s / lim.yaw_rate_tau_s)
         rate = s.yaw_rate_rad_s + (want_rate - s.yaw_rate_rad_s) * beta
         wn = we = wd = 0.0

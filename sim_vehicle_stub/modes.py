@@ -45,6 +45,13 @@ def cmd_arm(v: Vehicle, p: tuple[float, ...], now_s: float,
                 extra.append(statustext("Arming denied: No offboard signal",
                                         _M.MAV_SEVERITY_CRITICAL))
                 return v.personality.arm_refused_result
+            if (pers.name == "ardupilot" and v.params["BATT_LOW_MAH"] > 0
+                    and v.battery_capacity_mah() - v.consumed_mah <= v.params["BATT_LOW_MAH"]):
+                # AP_BattMonitor_Backend::arming_checks: "low capacity failsafe" (a pre-arm
+                # check: skipped when forced); cleared by MAV_CMD_BATTERY_RESET
+                extra.append(statustext("PreArm: Battery 1 low capacity failsafe",
+                                        _M.MAV_SEVERITY_CRITICAL))
+                return v.personality.arm_refused_result
             if v.battery_remaining() <= 0.0:
                 extra.append(statustext("Arming denied: battery empty",
                                         _M.MAV_SEVERITY_CRITICAL))

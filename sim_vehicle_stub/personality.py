@@ -108,8 +108,18 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("BAT_CRIT_THR", 0.07, _F, 0.05, 0.25, "battery fraction that triggers RTL"),
     ParamSpec("COM_LOW_BAT_ACT", 3, _I, 0, 3, "0 warn; else RTL at the critical level"),
     ParamSpec("GF_ACTION", 2, _I, 0, 5, "fence breach: 0 none, 1 warn, 2 hold, 3 RTL, 5 land"),
-    ParamSpec("BAT1_CAPACITY", 5000.0, _F, 0.0, 1e6, "battery capacity, mAh"),
+    ParamSpec("BAT1_CAPACITY", 3300.0, _F, 0.0, 1e6, "battery capacity, mAh"),
     ParamSpec("SYS_AUTOSTART", 4001, _I, 0, 9_999_999, "airframe (informational)"),
+    # the velocity response (kinematics.PidResponse; docs/stub.md "Velocity response")
+    ParamSpec("MPC_XY_VEL_P_ACC", 1.8, _F, 1.2, 5.0, "horizontal velocity P gain, 1/s"),
+    ParamSpec("MPC_XY_VEL_I_ACC", 0.4, _F, 0.0, 60.0, "horizontal velocity I gain, 1/s^2"),
+    ParamSpec("MPC_XY_VEL_D_ACC", 0.2, _F, 0.1, 2.0, "horizontal velocity D gain"),
+    ParamSpec("MPC_Z_VEL_P_ACC", 4.0, _F, 2.0, 15.0, "vertical velocity P gain, 1/s"),
+    ParamSpec("MPC_Z_VEL_I_ACC", 2.0, _F, 0.2, 3.0, "vertical velocity I gain, 1/s^2"),
+    ParamSpec("MPC_Z_VEL_D_ACC", 0.0, _F, 0.0, 2.0, "vertical velocity D gain"),
+    ParamSpec("MPC_TILTMAX_AIR", 45.0, _F, 20.0, 89.0, "maximum tilt in the air, deg"),
+    ParamSpec("SIH_MASS", 1.0, _F, 0.0, 1e3, "SITL SIH airframe mass, kg"),
+    ParamSpec("SIH_KDV", 1.0, _F, 0.0, 100.0, "SITL SIH linear drag, N/(m/s)"),
 )
 
 ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
@@ -121,12 +131,19 @@ ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("LAND_SPEED", 50.0, _F, 30.0, 200.0, "final landing speed, cm/s"),
     ParamSpec("LAND_ALT_LOW", 1000.0, _F, 100.0, 10000.0, "slow down below, cm"),
     ParamSpec("RTL_ALT", 1500.0, _F, 200.0, 300000.0, "RTL return height, cm"),
-    ParamSpec("BATT_CAPACITY", 5000.0, _F, 0.0, 1e6, "battery capacity, mAh"),
-    ParamSpec("BATT_LOW_MAH", 1000.0, _F, 0.0, 1e6, "remaining mAh that triggers the failsafe"),
+    ParamSpec("BATT_CAPACITY", 3300.0, _F, 0.0, 1e6, "battery capacity, mAh"),
+    ParamSpec("BATT_LOW_MAH", 660.0, _F, 0.0, 1e6, "remaining mAh that triggers the failsafe"),
+    ParamSpec("BATT_LOW_VOLT", 10.5, _F, 0.0, 100.0, "voltage that triggers the failsafe, V"),
+    ParamSpec("BATT_LOW_TIMER", 10.0, _I, 0, 120, "low voltage for this long triggers it, s"),
     ParamSpec("BATT_FS_LOW_ACT", 2, _I, 0, 5, "low battery: 0 none, 1 land, 2 RTL"),
     ParamSpec("FENCE_ENABLE", 0, _I, 0, 1, "fence enforced"),
     ParamSpec("FENCE_ACTION", 1, _I, 0, 5, "fence breach: 0 report, 1 RTL or land, 2 land"),
     ParamSpec("SYSID_THISMAV", 1, _I, 1, 255, "this vehicle's system id (read-only here)"),
+    # the velocity response (kinematics.ShapedResponse; docs/stub.md "Velocity response")
+    ParamSpec("WPNAV_ACCEL", 250.0, _F, 50.0, 500.0, "horizontal acceleration, cm/s^2"),
+    ParamSpec("WPNAV_ACCEL_Z", 100.0, _F, 50.0, 500.0, "vertical acceleration, cm/s^2"),
+    ParamSpec("PSC_JERK_XY", 5.0, _F, 1.0, 20.0, "horizontal jerk, m/s^3"),
+    ParamSpec("PSC_JERK_Z", 5.0, _F, 5.0, 50.0, "vertical jerk, m/s^3"),
 )
 
 

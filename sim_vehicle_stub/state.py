@@ -14,10 +14,14 @@ import math
 import random
 from dataclasses import dataclass, field, replace
 
+from sim_vehicle_stub.battery import BatteryModel, BatteryPack, FlightLoad
 from sim_vehicle_stub.kinematics import (
     KinematicLimits,
     Kinematics,
     MotionCommand,
+    PidResponse,
+    Response,
+    ShapedResponse,
     Vec3,
     VehicleState,
     WindModel,
@@ -53,6 +57,10 @@ class StubConfig:
     gps_seed: int = 0
     params: dict[str, float] = field(default_factory=dict)
     limits: KinematicLimits = field(default_factory=KinematicLimits)
+    battery: BatteryModel = field(default_factory=BatteryModel)
+    # the autopilots' velocity response (kinematics.ShapedResponse / PidResponse); off: the
+    # plain first-order lag of `limits`
+    realistic_response: bool = True
     # PX4 main between PR #24704 and its fix #27343 (2026-05) acked DO_SET_MODE twice: ACCEPTED
     # from mavlink_receiver at once, then Commander's verdict (as measured on 2026-03 SITL).
     px4_set_mode_double_ack: bool = False
@@ -112,7 +120,8 @@ class Vehicle:
             WindModel(config.wind_speed_m_s, config.wind_seed)
             if config.wind_speed_m_s > 0.0 else None
         )
-        self.kin = Kinematics(self.limits_from_params(), wind)
+        self.kin = Kinematics(self.limits_from_params(), wind,
+                              response=self.response_from_params())
         self.missions = MissionStore(self.sysid, self.compid, self.plane)
         self.counters = Counters()
         self.boot_s = now_s
@@ -132,8 +141,9 @@ class Vehicle:
         self.armed_s = 0.0
         self.flown_since_arm = False
         self.landed_since_s: float | None = None
-        self.consumed_mah = 0.0
+        self.battery = BatteryPack(self.battery_capacity_mah())
         self.low_battery_latched = False
+        self.low_voltage_since_s: float | None = None
         self.fence_breached = False
         self.broadcasts: list[MAVLinkMessage] = []  # for every peer, sent at the next step
         self.gps_rng = random.Random(config.gps_seed)
@@ -176,6 +186,26 @@ class Vehicle:
             max_speed_down_m_s=p["WPNAV_SPEED_DN"] / 100.0,
         )
 
+    def response_from_params(self) -> Response | None:
+        """The personality's velocity response from its parameters (None: the plain lag of
+        `StubConfig.limits`, when `StubConfig.realistic_response` is off)."""
+        if not self.config.realistic_response:
+            return None
+        p = self.params
+        if self.personality.name == "px4":
+            mass_kg = p["SIH_MASS"]
+            return PidResponse(
+                p_xy_1_s=p["MPC_XY_VEL_P_ACC"], i_xy_1_s2=p["MPC_XY_VEL_I_ACC"],
+                d_xy=p["MPC_XY_VEL_D_ACC"], p_z_1_s=p["MPC_Z_VEL_P_ACC"],
+                i_z_1_s2=p["MPC_Z_VEL_I_ACC"], d_z=p["MPC_Z_VEL_D_ACC"],
+                max_accel_xy_m_s2=9.81 * math.tan(math.radians(p["MPC_TILTMAX_AIR"])),
+                drag_1_s=p["SIH_KDV"] / mass_kg if mass_kg > 0.0 else 0.0,
+            )
+        return ShapedResponse(
+            accel_xy_m_s2=p["WPNAV_ACCEL"] / 100.0, jerk_xy_m_s3=p["PSC_JERK_XY"],
+            accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0, jerk_z_m_s3=p["PSC_JERK_Z"],
+        )
+
     def p(self, px4_name: str, ardupilot_name: str, ardupilot_scale: float = 1.0) -> float:
         if self.personality.name == "px4":
             return self.params[px4_name]
@@ -184,22 +214,25 @@ class Vehicle:
     def battery_capacity_mah(self) -> float:
         return self.p("BAT1_CAPACITY", "BATT_CAPACITY")
 
-    def battery_remaining(self) -> float:
-        capacity = self.battery_capacity_mah()
-        if capacity <= 0.0:
-            return 1.0
-        return max(0.0, 1.0 - self.consumed_mah / capacity)
+    @property
+    def consumed_mah(self) -> float:
+        return self.battery.consumed_mah
 
-    def battery_voltage_v(self) -> float:
-        return 4.0 * (3.3 + 0.9 * self.battery_remaining())
+    def battery_remaining(self) -> float:
+        self.battery.capacity_mah = self.battery_capacity_mah()  # BATT_CAPACITY may change
+        return self.battery.remaining_fraction()
+
+    def battery_load(self) -> FlightLoad:
+        s = self.state
+        return FlightLoad(armed=self.armed, on_ground=s.on_ground,
+                          speed_xy_m_s=math.hypot(s.vn_m_s, s.ve_m_s), climb_m_s=-s.vd_m_s)
 
     def battery_current_a(self) -> float:
-        if not self.armed:
-            return 0.5
-        s = self.state
-        if s.on_ground:
-            return 3.0
-        return 15.0 + 0.8 * math.hypot(s.vn_m_s, s.ve_m_s)
+        return self.config.battery.current_a(self.battery_load())
+
+    def battery_voltage_v(self) -> float:
+        self.battery.capacity_mah = self.battery_capacity_mah()
+        return self.battery.voltage_v(self.config.battery, self.battery_current_a())
 
     def offboard_available(self, now_s: float) -> bool:
         """PX4's offboard signal (OffboardChecks, offboardCheck.cpp): one valid setpoint newer
@@ -213,9 +246,8 @@ class Vehicle:
         s = self.state
         if s.on_ground:
             return (s.north_m, s.east_m, 0.0)
-        lim = self.kin.limits
         speed = math.sqrt(s.vn_m_s**2 + s.ve_m_s**2 + s.vd_m_s**2)
-        lead_s = lim.velocity_tau_s + speed / (2.0 * lim.max_accel_m_s2)
+        lead_s = self.kin.stopping_lead_s(speed)
         return (s.north_m + s.vn_m_s * lead_s, s.east_m + s.ve_m_s * lead_s,
                 min(0.0, s.down_m + s.vd_m_s * lead_s))
 

@@ -32,6 +32,8 @@ __all__ = ["StubConfig", "VehicleCore"]
 
 _log = logging.getLogger(__name__)
 _M = mavlink2
+# ardupilotmega dialect: param1 battery mask, param2 percentage (PX4 has no such command)
+MAV_CMD_BATTERY_RESET = 42651
 Handler = Callable[[MAVLinkMessage, float], list[MAVLinkMessage]]
 
 
@@ -141,6 +143,7 @@ class VehicleCore:
         name = v.params.lookup(msg.param_id, -1)
         if changed and name is not None:
             v.kin.limits = v.limits_from_params()
+            v.kin.response = v.response_from_params()
             _log.info("param %s = %s", name, v.params[name])
         return replies
 
@@ -207,6 +210,8 @@ class VehicleCore:
             return self.streams.request(_M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s, extra)
         if command == _M.MAV_CMD_GET_HOME_POSITION:
             return self.streams.request(_M.MAVLINK_MSG_ID_HOME_POSITION, now_s, extra)
+        if command == MAV_CMD_BATTERY_RESET and pers.name == "ardupilot":
+            return failsafes.battery_reset(v, p[0], p[1])
         return Refusal.UNSUPPORTED
 
     # ================================================================ time passing
@@ -233,7 +238,12 @@ class VehicleCore:
         command = setpoints.motion_command(v, now_s)
         v.kin.step(command, dt_s, motors_on=v.armed)
         out += setpoints.after_motion(v, now_s)
-        v.consumed_mah += v.battery_current_a() * dt_s / 3.6
+        v.battery.capacity_mah = v.battery_capacity_mah()
+        v.battery.drain(v.battery_current_a(), dt_s)
+        if v.personality.name == "px4" and not v.armed:
+            # PX4 SITL's battery simulator (src/modules/simulation/battery_simulator/
+            # BatterySimulator.cpp, Run): disarmed, the pack is full again
+            v.battery.reset(100.0)
         out += failsafes.battery_failsafe(v, now_s)
         out += failsafes.fence_check(v, now_s)
         out += failsafes.auto_disarm(v, now_s)
