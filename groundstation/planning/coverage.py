@@ -74,9 +74,9 @@ def _segments(geom: BaseGeometry) -> list[tuple[Point, Point]]:
 
 def _lane_ys(miny: float, maxy: float, swath_m: float, spacing_m: float) -> list[float]:
     height = maxy - miny
-    if height <= swath_m:
-        return [0.5 * (miny + maxy)]
     n = math.ceil((height - swath_m) / spacing_m - 1e-9) + 1
+    if height <= swath_m or n <= 1:  # one lane (also a height a rounding error over the swath)
+        return [0.5 * (miny + maxy)]
     step = (height - swath_m) / (n - 1)
     return [miny + 0.5 * swath_m + i * step for i in range(n)]
 

@@ -36,6 +36,7 @@ def _plan(
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 0, err
+    err = [line for line in err if "mAh battery" not in line]  # the energy warnings: elsewhere
     plan = load_plan(out / "plan.yaml")
     assert plan.parameters.altitude_reference == "launch"
     assert plan.parameters.home_alt_tolerance_m == 25.0
