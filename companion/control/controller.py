@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from companion.control.composer import compose, saturate
 from companion.control.params import ControllerParams
 from companion.control.supervisor import NonFiniteInput, build_stack
-from companion.control.types import ControlOutput, Diagnostics, Snapshot, TaskReport
+from companion.control.tasks.base import TaskTerm
+from companion.control.tasks.geofence import barrier_activation
+from companion.control.types import ControlOutput, Diagnostics, Snapshot, TaskReport, Vec4
 from companion.motion import ZERO_VELOCITY, VelocityEnu
 
 logger = logging.getLogger(__name__)
@@ -54,6 +56,30 @@ def _fault(
     return output, ControllerState(state.engaged_ids, count)
 
 
+def _command(terms: list[TaskTerm], params: ControllerParams, snap: Snapshot) -> Vec4:
+    composed = compose(terms, params.composition, params.damping_threshold)
+    return saturate(composed.contributions, snap.envelope)[0]
+
+
+def _activate_barriers(
+    terms: list[TaskTerm], fence: tuple[int, ...], params: ControllerParams, snap: Snapshot
+) -> list[TaskTerm]:
+    """The fence's barrier terms with their activation (geofence module docstring): from the
+    command of the stack without them, then once more from the command with them (a corner:
+    the first edge's push may break the second's barrier); an activation only grows."""
+    band = params.fence_band_m_s
+    off = [t._replace(activation=0.0) if i in fence else t for i, t in enumerate(terms)]
+    u = _command(off, params, snap)
+    active = {i: barrier_activation(terms[i], u, band) for i in fence}
+    if not any(active.values()):
+        return off
+    first = [t._replace(activation=active[i]) if i in fence else t for i, t in enumerate(terms)]
+    u = _command(first, params, snap)
+    for i in fence:
+        active[i] = max(active[i], barrier_activation(terms[i], u, band))
+    return [t._replace(activation=active[i]) if i in fence else t for i, t in enumerate(terms)]
+
+
 def control_step(
     snap: Snapshot, params: ControllerParams, state: ControllerState
 ) -> tuple[ControlOutput, ControllerState]:
@@ -65,6 +91,8 @@ def control_step(
         own = snap.own
         p = (own.x_m, own.y_m, own.z_m, own.yaw_rad)
         terms = [task.term(p) for task in stack.tasks]
+        if stack.fence_indices:
+            terms = _activate_barriers(terms, stack.fence_indices, params, snap)
         composed = compose(terms, params.composition, params.damping_threshold)
         u, scales = saturate(composed.contributions, snap.envelope)
         if not math.isfinite(u[0] + u[1] + u[2] + u[3]):

@@ -58,14 +58,16 @@ class ControllerParams:
 
     # keep-in / keep-out
     fence_margin_m: float = 5.0
-    """Fence tasks are active within this distance of a boundary (full authority at half of it)."""
+    """The fence's barrier brings an approach to rest at half this distance from a boundary."""
     fence_margin_z_m: float = 2.0
     """The same for the altitude band."""
+    fence_band_m_s: float = 0.5
+    """A fence task blends in over this much violation of its barrier (smoothstep, m/s)."""
     fence_above_collision: bool = True
     """Stack order: the fence above collision avoidance (default), or below it (the paper's
     literal "collision avoidance at the top"); see docs/controller.md."""
     k_fence_1_s: float = 1.0
-    """Push back towards the margin: desired distance rate k (margin - d)."""
+    """Barrier gain: the distance rate d_dot >= -k (d - margin / 2)."""
 
     # composition
     composition: Composition = Composition.STRICT

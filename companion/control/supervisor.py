@@ -53,6 +53,8 @@ class Stack:
     """The tick's tasks in priority order and what the supervisor decided on the way."""
 
     tasks: list[Task]
+    fence_indices: tuple[int, ...]
+    """Where the fence's barrier tasks are in `tasks` (their activation is the controller's)."""
     engaged_ids: frozenset[int]
     collision_ids: tuple[int, ...]
     gimbal_pitch_rad: float | None
@@ -112,17 +114,26 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
     if snap.fence is not None:
         fence_tasks.extend(
             active_boundary_tasks(
-                snap.fence, p, params.fence_margin_m, params.fence_margin_z_m, params.k_fence_1_s
+                snap.fence,
+                p,
+                params.fence_margin_m,
+                params.fence_margin_z_m,
+                params.k_fence_1_s,
+                snap.envelope.max_horizontal_m_s,
+                max(snap.envelope.max_up_m_s, snap.envelope.max_down_m_s),
             )
         )
     tasks: list[Task] = list(fence_tasks) if params.fence_above_collision else []
+    first_fence = 0
     tasks.extend(task for _, task in close)
     if close:
         sideways = YieldTask.from_collisions([t for _, t in close], p, params.yield_speed_m_s)
         if sideways is not None:
             tasks.append(sideways)
     if not params.fence_above_collision:
+        first_fence = len(tasks)
         tasks.extend(fence_tasks)
+    fence_indices = tuple(range(first_fence, first_fence + len(fence_tasks)))
     pitch: float | None = None
     mode = objective.mode
     ref = objective.reference
@@ -192,4 +203,4 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
             else:
                 tasks.append(YawTask(own.yaw_rad, 0.0, params.k_yaw_1_s))
     collision_ids = tuple(task.neighbour_id for _, task in close)
-    return Stack(tasks, frozenset(collision_ids), collision_ids, pitch)
+    return Stack(tasks, fence_indices, frozenset(collision_ids), collision_ids, pitch)
