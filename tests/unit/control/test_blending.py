@@ -4,6 +4,7 @@ once active)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from companion.control import (
@@ -38,7 +39,7 @@ def test_the_command_is_lipschitz_across_the_whole_activation() -> None:
     ys = [90.0 + i * step_m for i in range(int(11.0 / step_m))]
     vy = [_step(ctl, OwnState(0.0, y, 20.0, 0.0), Reference(0.0, y, 20.0, 3.0, 4.0, 0.0))[1]
           for y in ys]
-    slopes = [abs(b - a) / step_m for a, b in zip(vy, vy[1:], strict=False)]
+    slopes = [abs(b - a) / step_m for a, b in itertools.pairwise(vy)]
     assert max(slopes) < 3.0 * PARAMS.k_fence_1_s
     assert vy[0] > 3.9 and vy[-1] < 0.0  # free far inside, sent back beyond d_stop
 
