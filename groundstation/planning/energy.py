@@ -257,4 +257,3 @@ def check_profile_for_plan(profile: VehicleProfile, cruise_speed_m_s: float) -> 
             f"{profile.cruise_speed_m_s:g} m/s: the current is extrapolated"
         ]
     return []
-

@@ -388,9 +388,7 @@ def plan_local(
         vehicle=opts.vehicle,
     )
     warnings = [w for e in energy.values() for w in e.warnings]
-    return PlanResult(
-        plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in, warnings
-    )
+    return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in, warnings)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
 
 import pytest
-from shapely.geometry import box
+from shapely.geometry import LineString, box
 
 from groundstation.cli import main
 from groundstation.planning.energy import (
@@ -97,8 +98,12 @@ def test_flight_time_and_charge_of_a_rectangle_by_hand() -> None:
     so the trajectory is one 60 m leg: accelerate 5 s (12.5 m), cruise 35 m in 7 s, stop in 5 s
     = 17 s."""
     profile = _profile(
-        capacity_mah=1000.0, hover_current_a=20.0, cruise_current_a=30.0, climb_current_a=40.0,
-        descent_current_a=10.0, reserve_frac=0.2,
+        capacity_mah=1000.0,
+        hover_current_a=20.0,
+        cruise_current_a=30.0,
+        climb_current_a=40.0,
+        descent_current_a=10.0,
+        reserve_frac=0.2,
     )
     opts = PlanOptions(vehicle=profile, budget_targets=0)
     result = plan_local(box(0, 0, 100, 40), [], 1, ORIGIN, opts)
@@ -152,9 +157,22 @@ def _plan_paper(tmp_path: Path, *extra: str) -> tuple[int, Path]:
     out = tmp_path / "plan"
     # As `groundstation simulate` plans it (groundstation/simulate.py).
     argv = [
-        "plan", "--area", str(area), "--drones", "3", "--out", str(out), "--mission-id", "paper",
-        "--recruit-distance", "1000", "--ground-alt-m", "950",
-        "--origin", f"{PAPER_ORIGIN.lat_deg},{PAPER_ORIGIN.lon_deg}", *extra,
+        "plan",
+        "--area",
+        str(area),
+        "--drones",
+        "3",
+        "--out",
+        str(out),
+        "--mission-id",
+        "paper",
+        "--recruit-distance",
+        "1000",
+        "--ground-alt-m",
+        "950",
+        "--origin",
+        f"{PAPER_ORIGIN.lat_deg},{PAPER_ORIGIN.lon_deg}",
+        *extra,
     ]
     code = main(argv)
     return code, out
@@ -181,7 +199,8 @@ def test_the_papers_mission_does_not_fit_the_default_quad_and_fits_a_10_ah_pack(
     assert [r[0] for r in table] == ["1", "2", "3"]
     for row in table:
         assert row[-1] == "NO"
-        assert row[5] == f"{100 * plan.drones[int(row[0])].energy.battery_share:.1f}%"  # type: ignore[union-attr]
+        energy = plan.drones[int(row[0])].energy
+        assert energy is not None and row[5] == f"{100 * energy.battery_share:.1f}%"
 
     code, out = _plan_paper(
         tmp_path, "--vehicle-profile", str(VEHICLES / "quad-10ah.yaml"), "--force"
@@ -249,15 +268,13 @@ def test_sorties_split_the_patrol_into_flights_that_fit(
             assert s.energy.event_time_s == drone.energy.event_time_s
         window = drone.patrol_window_s
         assert window is not None
-        for a, b in zip(sorties, sorties[1:], strict=False):
+        for a, b in itertools.pairwise(sorties):
             assert a.patrol_to_s == b.patrol_from_s
             assert window[0] < a.patrol_to_s < window[1]
             # A break is a stop on the patrol: the drone is at rest there.
             (x, y, _, _), (vx, vy, _, _) = traj.sample(a.patrol_to_s)
             assert math.hypot(vx, vy) == 0.0
             # The way from the launch point to the break point and back is inside the keep-in.
-            from shapely.geometry import LineString
-
             line = LineString([drone.start_m, (x, y)])
             assert keep_in.buffer(1e-6).covers(line)
         # Together the sorties fly the whole trajectory; each repeats climb and landing.
@@ -273,8 +290,7 @@ def test_sorties_that_cannot_fit_are_an_error_and_nothing_is_written(
 ) -> None:
     tiny = tmp_path / "tiny.yaml"
     tiny.write_text("name: tiny\ncapacity_mah: 500\n")
-    code, out = _plan_paper(tmp_path, "--vehicle-profile", str(tiny), "--fit-battery",
-                                  "sorties")
+    code, out = _plan_paper(tmp_path, "--vehicle-profile", str(tiny), "--fit-battery", "sorties")
     err = capsys.readouterr().err.strip().splitlines()
     assert code != 0 and not out.exists()
     assert len(err) == 1 and "cannot split the patrol into sorties" in err[0]
