@@ -3,7 +3,8 @@
     async with asyncio.TaskGroup():
         vehicle    receive / heartbeat / link watch / setpoint streamer  (companion.vehicle)
         comms      teammates' states, alerts, commands; own state out   (companion.comms)
-        requests   take control, land: one at a time, off the tick      (here)
+        requests   take control, land, disarm: one at a time, off the tick  (here)
+        progress   the patrol's progress to disk (companion.progress), off the loop (here)
         control    the tick (companion.tick): vehicle state and drained comms in, one command
                    out, typed flight-log records (companion.flightlog)
 
@@ -26,6 +27,7 @@ from companion.comms.drone_comms import DroneComms, PeerEventKind
 from companion.config import AgentConfig
 from companion.flightlog import EndRecord, FlightLog, StartRecord
 from companion.perception.detector import DetectionScenario, SimulatedDetector
+from companion.progress import Progress, progress_path, read_progress, write_progress
 from companion.tick import Ticker, TickInputs, TickOutput
 from companion.vehicle import LinkState, VehicleAdapter, VehicleConfig
 from swarmcore.bus import Bus
@@ -82,6 +84,26 @@ class Agent:
         self.comms: DroneComms | None = None
         self._requests: asyncio.Queue[str] = asyncio.Queue(maxsize=4)
         self._waiting_log = RateLimitedLog(logger, period_s=10.0)
+        self.progress_path = progress_path(config.progress_dir, self.sysid)
+        self._progress_queued: Progress | None = None
+        self._progress_written: Progress | None = None
+        self._progress_due = asyncio.Event()
+        self._disarm_asked = False
+        self._restore_progress()
+
+    def _restore_progress(self) -> None:
+        """A progress file of this flight, not finished: start waiting for the swap's RESUME."""
+        progress = read_progress(self.progress_path)  # ConfigError: unreadable (exit 2)
+        if progress is None:
+            return
+        if self.ticker.restore(progress):
+            logger.warning("patrol progress found in %s: tau = %.1f s (%s); waiting on the "
+                           "ground for a fresh battery and the operator's resume",
+                           self.progress_path, progress.tau_s, progress.status.value)
+            self._progress_queued = self._progress_written = progress
+        else:
+            logger.info("progress file %s is not this flight's (or finished): starting afresh",
+                        self.progress_path)
 
     async def run(self) -> str:
         """Fly the mission; returns why it ended ("landed", or a failure's text). Raises
@@ -103,6 +125,7 @@ class Agent:
                 )
                 reason = await self._run_tasks(self.comms)
         finally:
+            self._flush_progress()
             counters = {**self.ticker.counters, **self.counters.__dict__,
                         "log_dropped": self.log.dropped}
             self.log.append(EndRecord(
@@ -122,6 +145,7 @@ class Agent:
                 tg.create_task(comms.run(), name="comms")
                 tg.create_task(comms.run_state_publisher(self._wire_state), name="state-out")
                 tg.create_task(self._carry_out_requests(), name="vehicle-requests")
+                tg.create_task(self._write_progress(), name="progress")
                 reason = await self._control_loop(comms)
                 raise _Finished  # cancels every task of the group
         except* _Finished:
@@ -167,6 +191,13 @@ class Agent:
             wall_unix_s=time.time(),
         ))
         self._carry_out(out, comms)
+        self._note_progress()
+        if out.phase is Phase.AWAIT_SWAP:
+            if vstate.armed and not vstate.in_air and not self._disarm_asked:
+                self._disarm_asked = True  # before a person comes near the propellers
+                self._request("disarm")
+        else:
+            self._disarm_asked = False
         if out.refused is not None:
             logger.error("refusing to fly: %s", out.refused)
             return f"refused: {out.refused}"
@@ -219,6 +250,8 @@ class Agent:
                 if request == "take_control":
                     height_m = self.config.takeoff_altitude_m or self.plan.parameters.altitude_m
                     await self.vehicle.take_control(height_m, self.config.ready_timeout_s)
+                elif request == "disarm":
+                    await self.vehicle.disarm()
                 else:
                     await self.vehicle.land()
                 ok = True
@@ -230,6 +263,37 @@ class Agent:
                     self.ticker.took_control(ok)
             self.log.write("event", t_s=self.vehicle.clock.now_s(), what="vehicle",
                            detail=f"{request}: {'done' if ok else 'failed'}")
+
+    # -- the patrol's progress on disk --------------------------------------------------------
+    def _note_progress(self) -> None:
+        progress = self.ticker.progress(time.time())
+        if progress is not None and progress.worth_writing(self._progress_queued):
+            self._progress_queued = progress
+            self._progress_due.set()
+
+    async def _write_progress(self) -> None:
+        """Writes the latest progress noted by the tick, in a thread (it syncs the file)."""
+        while True:
+            await self._progress_due.wait()
+            self._progress_due.clear()
+            progress = self._progress_queued
+            if progress is None or progress == self._progress_written:
+                continue
+            try:
+                await asyncio.to_thread(write_progress, self.progress_path, progress)
+                self._progress_written = progress
+            except OSError as exc:
+                logger.error("patrol progress not saved to %s: %s", self.progress_path, exc)
+
+    def _flush_progress(self) -> None:
+        """At the end: the last progress (the patrol finished, the wait) must be on disk."""
+        progress = self.ticker.progress(time.time())
+        if progress is None:
+            return
+        try:
+            write_progress(self.progress_path, progress)
+        except OSError as exc:
+            logger.error("patrol progress not saved to %s: %s", self.progress_path, exc)
 
     def _wire_state(self) -> DroneState | DroneStatus | None:
         vstate = self.vehicle.state()

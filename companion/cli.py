@@ -11,6 +11,10 @@ comes in time, the cached plan is flown if there is one (a restart without the g
 else the companion stops with an error. While flying, offers of the plan in use are acknowledged
 again and any other is rejected ("mission in progress").
 
+After a return on energy the agent does not end: it waits on the ground (phase await_swap) with
+its patrol's progress in STATE_DIR/progress_drone<sysid>.json until the battery reads fresh and
+the operator sends `groundstation operate resume`; a restart with that file waits the same way.
+
 Exit status: 0 when the mission ended with the drone landed, 1 when it ended otherwise (a failure,
 no plan offered in time, or a signal), 2 for bad input (configuration, link string, plan), with a
 one-line message.
@@ -64,6 +68,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="without --plan: fly the cached plan at once if there is one")
     p.add_argument("--mission", help="without --plan: accept offers of this mission id only")
     p.add_argument("--log-dir", type=Path, help="flight log and .tlog folder (default logs/)")
+    p.add_argument("--state-dir", type=Path,
+                   help="the patrol's progress across a battery swap or a restart "
+                   "(default LOG_DIR/state)")
     p.add_argument("--scenario", type=Path, help="simulated detector scenario (simulation only)")
     p.add_argument("--bus-config", type=Path, help="zenoh settings file (default: loopback only)")
     p.add_argument("--connect", action="append", help="zenoh endpoint to connect to (repeatable)")
@@ -85,6 +92,7 @@ def build(args: argparse.Namespace) -> tuple[AgentConfig, Plan | None]:
     """The configuration, and the plan from --plan (None: it is to be offered over the bus)."""
     flags = {
         "sysid": args.sysid, "link": args.link, "plan": args.plan, "log_dir": args.log_dir,
+        "state_dir": args.state_dir,
         "scenario": args.scenario, "signing_key_file": args.signing_key_file,
         "wait_for_start": args.wait_for_start,
     }

@@ -49,6 +49,16 @@ class AgentConfig(BaseModel):
     link: str = Field(description="the autopilot link, e.g. udpin:127.0.0.1:14540")
     plan: Path | None = Field(default=None, description="plan directory or plan.yaml")
     log_dir: Path = Field(default=Path("logs"), description="flight log and .tlog go here")
+    state_dir: Path | None = Field(
+        default=None,
+        description="where the patrol's progress is kept across a battery swap or a restart "
+        "(progress_drone<N>.json); default LOG_DIR/state",
+    )
+    battery_capacity_mah: float | None = Field(
+        default=None, gt=0.0,
+        description="the pack's capacity (the autopilot's BATT_CAPACITY / BAT1_CAPACITY); "
+        "absent: inferred from the consumed and remaining charge the autopilot reports",
+    )
     signing_key_file: Path | None = Field(
         default=None, description="MAVLink 2 signing key (64 hex digits); absent: unsigned"
     )
@@ -97,6 +107,10 @@ class AgentConfig(BaseModel):
     def _check_link(cls, link: str) -> str:
         parse_link(link)  # LinkSpecError (a ConfigError) says what is wrong
         return link
+
+    @property
+    def progress_dir(self) -> Path:
+        return self.state_dir if self.state_dir is not None else self.log_dir / "state"
 
     def signing_key(self) -> bytes | None:
         if self.signing_key_file is None:

@@ -27,8 +27,11 @@ from dataclasses import dataclass, field
 from companion.config import AgentConfig
 from companion.control import Controller, ControllerParams, ControlOutput, Neighbour, OwnState
 from companion.control import Snapshot as ControlSnapshot
+from companion.energy import BatteryReading, EnergyConfig, EnergyState, drain_frac_per_s
+from companion.energy import update as energy_update
 from companion.flightplan import FlightPlan, HomeRefused, VehicleHome, mission_config
 from companion.flightplan import keep_in_area as plan_keep_in
+from companion.mission.machine import restored
 from companion.mission.machine import step as mission_step
 from companion.mission.types import (
     LogEvent,
@@ -54,9 +57,10 @@ from companion.ownership import (
 from companion.ownership import step as ownership_step
 from companion.perception.camera import CameraPointing, pointing_along_travel, pointing_at
 from companion.perception.detector import CameraFrame, Detection, Detector
+from companion.progress import Progress, ProgressStatus
 from companion.vehicle.telemetry import VehicleState
 from swarmcore.logrecords import EventRecord, TickRecord
-from swarmcore.plan import Plan
+from swarmcore.plan import Plan, drone_digest
 from swarmcore.wire import (
     MAX_POSE_AGE_S,
     CommandKind,
@@ -65,6 +69,7 @@ from swarmcore.wire import (
     DroneStatus,
     MissionCommand,
     MissionStart,
+    PatrolProgress,
     Phase,
     TargetAlert,
 )
@@ -127,6 +132,11 @@ class Ticker:
         )
         self.flight: FlightPlan | None = None
         self.mission = MissionState()
+        self.digest = drone_digest(plan, config.sysid)
+        self.energy_config = EnergyConfig(capacity_mah=config.battery_capacity_mah)
+        self.energy = EnergyState()
+        self._battery_t_s = -math.inf
+        self._t_s = 0.0
         self.ownership = OwnershipState()
         self.last_output: MissionOutput | None = None
         self._last_frame_s = -math.inf
@@ -144,11 +154,50 @@ class Ticker:
     def holder(self) -> ControlHolder:
         return self.ownership.holder
 
+    # -- the patrol's progress (kept on disk by the agent, companion.progress) ----------------
+    def restore(self, progress: Progress) -> bool:
+        """Start in the waiting state at the progress's tau, if it is this flight's and not
+        finished; False (nothing changed) otherwise."""
+        if (progress.mission_id, progress.digest, progress.drone_id) != (
+            self.plan.mission_id, self.digest, self.sysid
+        ) or progress.status is ProgressStatus.FINISHED:
+            return False
+        reason = f"restarted with the patrol's progress: tau = {progress.tau_s:.1f} s"
+        self.mission = restored(progress.tau_s, reason)
+        return True
+
+    def progress(self, wall_s: float = 0.0) -> Progress | None:
+        """Where the patrol is; None until it has begun (tau past the trajectory's start)."""
+        clock = self.mission.patrol_clock
+        if clock is None:
+            return None
+        tau_s = clock.tau_s(self._t_s)
+        if tau_s <= self.entry.trajectory.start_time_s and not self.mission.patrol_done:
+            return None
+        if self.mission.patrol_done:
+            status = ProgressStatus.FINISHED
+        elif self.mission.phase is Phase.AWAIT_SWAP:
+            status = ProgressStatus.AWAIT_SWAP
+        else:
+            status = ProgressStatus.FLYING
+        return Progress(self.plan.mission_id, self.digest, self.sysid, status, tau_s,
+                        self.entry.trajectory.end_time_s, wall_s)
+
+    def _drain(self, v: VehicleState) -> float | None:
+        """The measured drain (share of a full pack per second), from each new battery reading."""
+        if v.battery_time_s != self._battery_t_s and math.isfinite(v.battery_time_s):
+            self._battery_t_s = v.battery_time_s
+            reading = BatteryReading(v.battery_time_s, v.battery_remaining_frac,
+                                     v.battery_current_a, v.battery_consumed_mah)
+            self.energy = energy_update(self.energy, reading, self.energy_config)
+        return drain_frac_per_s(self.energy, self.energy_config)
+
     # -- the tick -----------------------------------------------------------------------------
     def step(self, inputs: TickInputs) -> TickOutput:
         started_s = time.perf_counter()
         self.counters["ticks"] += 1
         t_s, v = inputs.t_s, inputs.vehicle
+        self._t_s = t_s
         events: list[EventRecord] = []
         refused = self._build_flight(v, events, t_s)
         if refused is not None:
@@ -166,6 +215,7 @@ class Ticker:
             t_s=t_s,
             own=own,
             battery_frac=v.battery_remaining_frac,
+            drain_frac_per_s=self._drain(v),
             vehicle=VehicleStatus(
                 link_ok=inputs.link_ok,
                 ready=inputs.ready,
@@ -349,15 +399,21 @@ class Ticker:
         target_id = output.target_id if output is not None else None
         pose_age_s = now_s - v.position_time_s
         phase = self.mission.phase
+        progress = self.progress()
+        patrol = None if progress is None else PatrolProgress(
+            tau_s=progress.tau_s, end_s=progress.end_s,
+            done=progress.status is ProgressStatus.FINISHED,
+        )
         if link_ok and v.position_valid and 0.0 <= pose_age_s <= MAX_POSE_AGE_S:
             return DroneState(
                 sender=self.sysid, t_s=0.0, x_m=v.x_m, y_m=v.y_m, z_m=v.z_m, yaw_rad=v.yaw_rad,
                 vx_m_s=v.vx_m_s, vy_m_s=v.vy_m_s, vz_m_s=v.vz_m_s, phase=phase,
                 battery_frac=1.0 if battery is None else battery, target_id=target_id,
-                pose_age_s=max(0.0, pose_age_s), control=self.holder,
+                pose_age_s=max(0.0, pose_age_s), control=self.holder, patrol=patrol,
             )
         reason = "vehicle link lost" if not link_ok else "no fresh position"
         return DroneStatus(
             sender=self.sysid, t_s=0.0, phase=Phase.LINK_LOST if not link_ok else phase,
             battery_frac=battery, target_id=target_id, control=self.holder, reason=reason,
+            patrol=patrol,
         )
