@@ -53,7 +53,15 @@ Per drone, keyed by its MAVLink system id:
 - `trajectory`: w(t) = (x, y, z, psi) and its derivative: with a launch point, a transit from it
   to the region's entry, the coverage path, and a transit back to it, all at the patrol height;
 - `patrol_window_s`: [t_start, t_end] mission times of the coverage part of the trajectory (the
-  transits are before and after it); None in plans written before it existed.
+  transits are before and after it); None in plans written before it existed;
+- `energy`: the planner's estimate of the whole trajectory flown in one flight (climb,
+  trajectory, landing, an allowance for targets): time, charge (mAh), battery share and whether
+  it fits with the reserve of the plan's `vehicle` profile; None in older plans;
+- `sorties`: empty (one flight), or the trajectory split into flights that each fit the battery
+  (`Sortie`: mission times on the trajectory where each starts and ends, and its estimate).
+
+`vehicle` (top level, `VehicleProfile`) is the energy profile the estimates used (capacity,
+reserve, currents); None in older plans.
 
 The trajectory representation
 -----------------------------
