@@ -308,3 +308,25 @@ def test_a_bad_fit_mode_or_budget_is_refused() -> None:
         plan_local(box(0, 0, 600, 100), [], 3, ORIGIN, PlanOptions(fit_battery="regions"))
     with pytest.raises(PlanError, match="targets budgeted"):
         plan_local(box(0, 0, 600, 100), [], 3, ORIGIN, PlanOptions(budget_targets=-1))
+
+
+# --- the plan format --------------------------------------------------------------------------
+
+
+def test_a_plan_written_before_the_energy_fields_loads_without_them() -> None:
+    old = load_plan(Path(__file__).parent / "data" / "plan_v1_46b77ee.yaml")
+    assert old.vehicle is None
+    assert all(d.energy is None and d.sorties == [] for d in old.drones.values())
+
+
+def test_sorties_must_follow_each_other_over_the_whole_trajectory(tmp_path: Path) -> None:
+    opts = PlanOptions(
+        vehicle=_profile(capacity_mah=1500.0), fit_battery="sorties", budget_targets=0
+    )
+    plan = plan_local(box(0, 0, 200, 100), [], 1, ORIGIN, opts).plan
+    drone = plan.drones[1]
+    assert len(drone.sorties) >= 2
+    data = plan.model_dump(mode="json")
+    data["drones"]["1"]["sorties"][1]["patrol_from_s"] += 5.0  # a gap between two sorties
+    with pytest.raises(ValueError, match="sorties must follow each other"):
+        type(plan).model_validate(data)
