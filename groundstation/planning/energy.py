@@ -253,7 +253,8 @@ def check_profile_for_plan(profile: VehicleProfile, cruise_speed_m_s: float) -> 
     """Warnings about using this profile for this plan (empty if none)."""
     if cruise_speed_m_s > profile.cruise_speed_m_s * 1.2:
         return [
-            f"the plan's cruise speed {cruise_speed_m_s:g} m/s is beyond the profile's "
-            f"{profile.cruise_speed_m_s:g} m/s: the current is extrapolated"
+            f"the plan's cruise speed {cruise_speed_m_s:g} m/s is beyond the vehicle profile's "
+            f"{profile.cruise_speed_m_s:g} m/s: its current is extrapolated (measure the "
+            "cruise current at the plan's speed)"
         ]
     return []

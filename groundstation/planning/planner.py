@@ -31,6 +31,7 @@ from groundstation.planning.energy import (
     EventBudget,
     Flight,
     SortieContext,
+    check_profile_for_plan,
     climb_flight,
     estimate,
     event_flight,
@@ -387,7 +388,8 @@ def plan_local(
         },
         vehicle=opts.vehicle,
     )
-    warnings = [w for e in energy.values() for w in e.warnings]
+    warnings = check_profile_for_plan(opts.vehicle, opts.cruise_speed_m_s)
+    warnings += [w for e in energy.values() for w in e.warnings]
     return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in, warnings)
 
 

@@ -330,3 +330,10 @@ def test_sorties_must_follow_each_other_over_the_whole_trajectory(tmp_path: Path
     data["drones"]["1"]["sorties"][1]["patrol_from_s"] += 5.0  # a gap between two sorties
     with pytest.raises(ValueError, match="sorties must follow each other"):
         type(plan).model_validate(data)
+
+
+def test_a_cruise_speed_beyond_the_profiles_is_a_warning() -> None:
+    opts = PlanOptions(vehicle=_profile(cruise_speed_m_s=3.0), budget_targets=0)
+    result = plan_local(box(0, 0, 200, 100), [], 1, ORIGIN, opts)
+    assert any("beyond the vehicle profile's 3 m/s" in w for w in result.warnings)
+    assert not plan_local(box(0, 0, 200, 100), [], 1, ORIGIN, PlanOptions()).warnings
