@@ -17,7 +17,14 @@ from companion.control.params import ControllerParams
 from companion.control.supervisor import NonFiniteInput, build_stack
 from companion.control.tasks.base import TaskTerm
 from companion.control.tasks.geofence import barrier_activation
-from companion.control.types import ControlOutput, Diagnostics, Snapshot, TaskReport, Vec4
+from companion.control.types import (
+    ControlMode,
+    ControlOutput,
+    Diagnostics,
+    Snapshot,
+    TaskReport,
+    Vec4,
+)
 from companion.motion import ZERO_VELOCITY, VelocityEnu
 
 logger = logging.getLogger(__name__)
@@ -29,6 +36,8 @@ class ControllerState:
 
     engaged_ids: frozenset[int] = frozenset()
     fault_count: int = 0
+    last_reference: tuple[float, float, float, float] | None = None
+    """TRACK: (t_s, vx, vy, vz) of the last tick's reference, for its acceleration."""
 
 
 def _own_finite(snap: Snapshot) -> bool:
@@ -53,7 +62,27 @@ def _fault(
         fault_count=count,
     )
     output = ControlOutput(ZERO_VELOCITY, None, diagnostics)
-    return output, ControllerState(state.engaged_ids, count)
+    return output, ControllerState(state.engaged_ids, count, None)
+
+
+MAX_ACCEL_GAP_S = 0.5
+"""A reference older than this gives no acceleration (a stalled tick, a new TRACK leg)."""
+
+
+def _reference_accel(
+    snap: Snapshot, last: tuple[float, float, float, float] | None
+) -> tuple[tuple[float, float, float], tuple[float, float, float, float] | None]:
+    """The TRACK reference's acceleration from its change since the last tick, and what to keep."""
+    ref = snap.objective.reference
+    if snap.objective.mode is not ControlMode.TRACK or ref is None:
+        return (0.0, 0.0, 0.0), None
+    now = (snap.t_s, ref.vx_m_s, ref.vy_m_s, ref.vz_m_s)
+    if not all(math.isfinite(v) for v in now):
+        return (0.0, 0.0, 0.0), None
+    if last is None or not 0.0 < snap.t_s - last[0] <= MAX_ACCEL_GAP_S:
+        return (0.0, 0.0, 0.0), now
+    dt = snap.t_s - last[0]
+    return ((now[1] - last[1]) / dt, (now[2] - last[2]) / dt, (now[3] - last[3]) / dt), now
 
 
 def _command(terms: list[TaskTerm], params: ControllerParams, snap: Snapshot) -> Vec4:
@@ -87,7 +116,8 @@ def control_step(
     try:
         if not _own_finite(snap):
             return _fault(snap, state, "non-finite input: own state or time")
-        stack = build_stack(snap, params, state.engaged_ids)
+        accel, last_reference = _reference_accel(snap, state.last_reference)
+        stack = build_stack(snap, params, state.engaged_ids, accel)
         own = snap.own
         p = (own.x_m, own.y_m, own.z_m, own.yaw_rad)
         terms = [task.term(p) for task in stack.tasks]
@@ -118,7 +148,7 @@ def control_step(
         fault_count=state.fault_count,
     )
     output = ControlOutput(command, stack.gimbal_pitch_rad, diagnostics)
-    return output, ControllerState(stack.engaged_ids, state.fault_count)
+    return output, ControllerState(stack.engaged_ids, state.fault_count, last_reference)
 
 
 class Controller:

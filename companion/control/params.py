@@ -18,6 +18,9 @@ class Composition(enum.Enum):
     """The paper's eq. (7): product of each higher task's own projector. Strict only for 2 tasks."""
 
 
+NON_NEGATIVE = frozenset({"track_lead_s"})
+
+
 @dataclass(frozen=True, slots=True)
 class ControllerParams:
     """Gains (1/s: a task error decays as exp(-gain t) when the task acts alone), distances (m)."""
@@ -31,6 +34,9 @@ class ControllerParams:
     """TRACK without a yaw reference faces along w_dot only above this speed."""
     goto_cruise_speed_m_s: float = 5.0
     """GOTO speed when the objective gives none."""
+    track_lead_s: float = 0.3
+    """Corner anticipation (TRACK): the feed-forward is w_dot + lead x w_ddot, w_ddot the change
+    of the reference's velocity since the last tick; about the vehicle's velocity lag."""
 
     # collision avoidance
     sigma_ca_m: float = 10.0
@@ -53,6 +59,11 @@ class ControllerParams:
     """Cyclic pursuit gain on the bearing gaps: theta_dot = omega + k (gap_ahead - gap_behind)/2."""
     ring_speed_m_s: float = 5.0
     """Cap on the ring's radial approach speed and on its tangential (spacing) speed."""
+    ring_approach_near_m: float = 3.0
+    ring_approach_far_m: float = 15.0
+    """RING: farther than radius + far from the target the drone flies straight at its slot (its
+    bearing plus the half gap imbalance, on the ring); within radius + near the ring tasks alone
+    act; smoothstep blend in between."""
     ring_capture_radius_factor: float = 4.0
     """RingSpec.member_ids None: neighbours within this many ring radii of the target are in."""
 
@@ -78,13 +89,22 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, float) and not (math.isfinite(value) and value > 0.0):
+            if f.name in NON_NEGATIVE:
+                if not (math.isfinite(value) and value >= 0.0):
+                    raise ControlConfigError(
+                        "ControllerParams", f"{f.name} must be >= 0, got {value}"
+                    )
+            elif isinstance(value, float) and not (math.isfinite(value) and value > 0.0):
                 raise ControlConfigError("ControllerParams", f"{f.name} must be > 0, got {value}")
         if self.damping_threshold >= 1.0:
             raise ControlConfigError("ControllerParams", "damping_threshold must be < 1")
         if self.neighbour_radius_m < self.sigma_ca_m + self.ca_release_m:
             raise ControlConfigError(
                 "ControllerParams", "neighbour_radius_m must cover sigma_ca_m + ca_release_m"
+            )
+        if self.ring_approach_near_m >= self.ring_approach_far_m:
+            raise ControlConfigError(
+                "ControllerParams", "ring_approach_near_m must be < ring_approach_far_m"
             )
         if self.ca_ramp_m >= self.sigma_ca_m:
             raise ControlConfigError("ControllerParams", "ca_ramp_m must be < sigma_ca_m")

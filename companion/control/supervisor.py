@@ -32,12 +32,12 @@ import math
 from dataclasses import dataclass
 
 from companion.control.params import ControllerParams
-from companion.control.tasks.base import Task
+from companion.control.tasks.base import Task, smoothstep
 from companion.control.tasks.camera import CameraYawTask, gimbal_pitch_rad
 from companion.control.tasks.collision import CollisionTask, YieldTask
 from companion.control.tasks.geofence import active_boundary_tasks
 from companion.control.tasks.navigation import PositionTask, YawTask
-from companion.control.tasks.ring import RingShapeTask, RingSpacingTask
+from companion.control.tasks.ring import RingShapeTask, RingSpacingTask, ring_slot_xy
 from companion.control.types import ControlMode, Snapshot, Vec4
 
 GOTO_FACE_GOAL_FULL_M = 5.0
@@ -60,8 +60,37 @@ class Stack:
     gimbal_pitch_rad: float | None
 
 
-def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int]) -> Stack:
-    """The task stack for this snapshot; `engaged` = neighbours in the stack at the last tick.
+def _ring_approach(
+    snap: Snapshot, params: ControllerParams, members: list[tuple[int, float]]
+) -> tuple[float, float, float]:
+    """(b, vx, vy): the straight flight to the ring slot, at most the ring speed, relative to
+    the target's motion, and its weight b (1 beyond radius + far, 0 within radius + near)."""
+    objective = snap.objective
+    ring, target = objective.ring, objective.target
+    assert ring is not None and target is not None
+    own = snap.own
+    rho = math.hypot(own.x_m - target.x_m, own.y_m - target.y_m)
+    near, far = params.ring_approach_near_m, params.ring_approach_far_m
+    b = smoothstep((rho - ring.radius_m - near) / (far - near))
+    if b <= 0.0:
+        return (0.0, 0.0, 0.0)
+    sx, sy = ring_slot_xy(target, ring.radius_m, snap.drone_id, own.x_m, own.y_m, members)
+    k = params.k_ring_radius_1_s
+    vx, vy = k * (sx - own.x_m), k * (sy - own.y_m)
+    speed = math.hypot(vx, vy)
+    if speed > params.ring_speed_m_s:
+        vx, vy = vx * params.ring_speed_m_s / speed, vy * params.ring_speed_m_s / speed
+    return (b, vx + target.vx_m_s, vy + target.vy_m_s)
+
+
+def build_stack(
+    snap: Snapshot,
+    params: ControllerParams,
+    engaged: frozenset[int],
+    reference_accel: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Stack:
+    """The task stack for this snapshot; `engaged` = neighbours in the stack at the last tick,
+    `reference_accel` the TRACK reference's acceleration (corner anticipation).
 
     Raises NonFiniteInput if any number it reads is NaN or infinite.
     """
@@ -139,6 +168,7 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
     ref = objective.reference
     if mode is ControlMode.RING:
         assert ring is not None and target is not None
+        approach = _ring_approach(snap, params, members)
         tasks.append(
             RingShapeTask(
                 target,
@@ -148,6 +178,7 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
                 params.k_ring_radius_1_s,
                 params.k_ring_altitude_1_s,
                 params.ring_speed_m_s,
+                approach=approach,
             )
         )
         tasks.append(
@@ -158,6 +189,7 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
                 ring.omega_rad_s,
                 params.k_ring_spacing_1_s,
                 params.ring_speed_m_s,
+                approach=approach,
             )
         )
         tasks.append(CameraYawTask(target, own.vx_m_s, own.vy_m_s, params.k_yaw_1_s))
@@ -191,6 +223,12 @@ def build_stack(snap: Snapshot, params: ControllerParams, engaged: frozenset[int
                 tasks.append(YawTask(math.atan2(ey, ex), 0.0, params.k_yaw_1_s * fade))
         else:  # TRACK, ORBIT
             w_dot = (ref.vx_m_s, ref.vy_m_s, ref.vz_m_s)
+            if mode is ControlMode.TRACK:
+                w_dot = (
+                    w_dot[0] + params.track_lead_s * reference_accel[0],
+                    w_dot[1] + params.track_lead_s * reference_accel[1],
+                    w_dot[2] + params.track_lead_s * reference_accel[2],
+                )
             tasks.append(PositionTask(w, w_dot, params.k_position_1_s))
             if mode is ControlMode.ORBIT:
                 assert target is not None

@@ -49,12 +49,30 @@ def ring_gaps_rad(
     return ahead, behind
 
 
+def ring_slot_xy(
+    target: Target, radius_m: float, own_id: int, x_m: float, y_m: float,
+    members: Sequence[tuple[int, float]],
+) -> tuple[float, float]:
+    """The point of the ring the spacing law leads this drone to if the members hold still: its
+    bearing plus half the gap imbalance."""
+    theta = math.atan2(y_m - target.y_m, x_m - target.x_m)
+    ahead, behind = ring_gaps_rad(own_id, theta, members)
+    slot = theta + 0.5 * (ahead - behind)
+    return target.x_m + radius_m * math.cos(slot), target.y_m + radius_m * math.sin(slot)
+
+
 class RingShapeTask:
-    """Range `radius_m` from the target, altitude `altitude_m` (absolute z)."""
+    """Range `radius_m` from the target, altitude `altitude_m` (absolute z).
+
+    `approach` = (b, vx, vy): blend the radial rate with weight b in [0, 1] towards the radial
+    part of the horizontal velocity (vx, vy) (the straight flight to the slot, see the
+    supervisor); b = 0 is the plain ring task.
+    """
 
     dim = 2
     __slots__ = (
         "altitude_m",
+        "approach",
         "k_alt_1_s",
         "k_radius_1_s",
         "max_speed_m_s",
@@ -74,8 +92,10 @@ class RingShapeTask:
         k_alt_1_s: float = 1.0,
         max_speed_m_s: float = 5.0,
         name: str = "ring_shape",
+        approach: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         self.name = name
+        self.approach = approach
         self.max_speed_m_s = max_speed_m_s
         self.target = target
         self.radius_m = radius_m
@@ -105,11 +125,14 @@ class RingShapeTask:
         e_z = self.altitude_m - p[2]
         target_radial = ex * self.target.vx_m_s + ey * self.target.vy_m_s
         cap = self.max_speed_m_s
-        radial = min(cap, max(-cap, self.k_radius_1_s * e_r))
+        radial = min(cap, max(-cap, self.k_radius_1_s * e_r)) + target_radial
+        b, vx, vy = self.approach
+        if b > 0.0:
+            radial += b * (ex * vx + ey * vy - radial)
         return TaskTerm(
             self.name,
             ((ex, ey, 0.0, 0.0), E3),
-            (radial + target_radial, self.k_alt_1_s * e_z),
+            (radial, self.k_alt_1_s * e_z),
             (e_r, e_z),
             1.0,
             True,
@@ -120,7 +143,16 @@ class RingSpacingTask:
     """Equal bearing gaps to the ring members `members` = ((id, bearing_rad), ...)."""
 
     dim = 1
-    __slots__ = ("k_1_s", "max_speed_m_s", "members", "name", "omega_rad_s", "own_id", "target")
+    __slots__ = (
+        "approach",
+        "k_1_s",
+        "max_speed_m_s",
+        "members",
+        "name",
+        "omega_rad_s",
+        "own_id",
+        "target",
+    )
 
     def __init__(
         self,
@@ -131,8 +163,11 @@ class RingSpacingTask:
         k_1_s: float = 0.4,
         max_speed_m_s: float = 5.0,
         name: str = "ring_spacing",
+        approach: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
+        """`approach` as for `RingShapeTask`, on the tangential part of (vx, vy)."""
         self.name = name
+        self.approach = approach
         self.max_speed_m_s = max_speed_m_s
         self.target = target
         self.own_id = own_id
@@ -162,4 +197,7 @@ class RingSpacingTask:
         cap = self.max_speed_m_s / math.sqrt(rho2)  # tangential speed cap, as an angular rate
         pursuit = min(cap, max(-cap, self.omega_rad_s + self.k_1_s * imbalance))
         rate = pursuit + target_angular
+        b, vx, vy = self.approach
+        if b > 0.0:
+            rate += b * ((dx * vy - dy * vx) / rho2 - rate)
         return TaskTerm(self.name, ((-dy / rho2, dx / rho2, 0.0, 0.0),), (rate,), (imbalance,))
