@@ -39,6 +39,7 @@ def mode_timeouts(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
             and now_s - sp.time_s > v.params["GUID_TIMEOUT"]):
         v.guided_stopped = True
         v.hold_target = v.stopping_point()
+        v.hold_braked = False
         v.hold_yaw_rad = v.state.yaw_rad
         v.setpoint = None
         _log.info("GUIDED velocity target timed out: stopping")

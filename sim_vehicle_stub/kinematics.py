@@ -70,6 +70,8 @@ class MotionCommand:
     speed_xy_m_s: an extra horizontal speed cap for position targets (e.g. a cruise speed).
     speed_down_m_s: an extra descent speed cap (landing).
     yaw_rad: a yaw target; yaw_rate_rad_s: a yaw rate target (wins over yaw_rad).
+    offboard: the target came from a SET_POSITION_TARGET_* setpoint (PX4 flies those through
+    its velocity controller directly, its own modes through a smoothed trajectory).
     """
 
     velocity_ned_m_s: Vec3 | None = None
@@ -78,6 +80,7 @@ class MotionCommand:
     speed_down_m_s: float | None = None
     yaw_rad: float | None = None
     yaw_rate_rad_s: float | None = None
+    offboard: bool = False  # a companion's setpoint (OFFBOARD/GUIDED), not an autopilot mode's
 
 
 HOVER = MotionCommand()
@@ -239,9 +242,11 @@ class _ResponseState:
 
 
 def _shape_axis_group(resp_v: list[float], resp_a: list[float], want: tuple[float, ...],
-                      axes: tuple[int, ...], accel_max: float, jerk_max: float,
-                      dt_s: float) -> None:
-    """Move the shaped velocity on `axes` towards `want` on a jerk-limited path (as a vector)."""
+                      want_accel: tuple[float, ...], axes: tuple[int, ...], accel_max: float,
+                      jerk_max: float, dt_s: float) -> None:
+    """Move the shaped velocity on `axes` towards `want` on a jerk-limited path (as a vector),
+    with `want_accel` (the target's own rate of change) fed forward, the total acceleration
+    limited to accel_max (as AP_Math shape_vel_accel with an acceleration input)."""
     err = [want[i] - resp_v[a] for i, a in enumerate(axes)]
     err_norm = math.sqrt(sum(e * e for e in err))
     if err_norm > 1e-12:
@@ -249,6 +254,10 @@ def _shape_axis_group(resp_v: list[float], resp_a: list[float], want: tuple[floa
         target = [e / err_norm * mag for e in err]
     else:
         target = [0.0 for _ in err]
+    target = [t + f for t, f in zip(target, want_accel, strict=True)]
+    t_norm = math.sqrt(sum(t * t for t in target))
+    if t_norm > accel_max:
+        target = [t * accel_max / t_norm for t in target]
     da = [t - resp_a[a] for t, a in zip(target, axes, strict=True)]
     da_norm = math.sqrt(sum(d * d for d in da))
     da_max = jerk_max * dt_s
@@ -257,6 +266,15 @@ def _shape_axis_group(resp_v: list[float], resp_a: list[float], want: tuple[floa
     for d, a in zip(da, axes, strict=True):
         resp_a[a] += d
         resp_v[a] += resp_a[a] * dt_s
+
+
+def _stoppable_speed(distance_m: float, brake_m_s2: float, lead_s: float) -> float:
+    """The speed from which the vehicle stops within distance_m: v * lead_s + v^2 / (2 brake)
+    = distance_m."""
+    if lead_s <= 0.0:
+        return math.sqrt(2.0 * brake_m_s2 * distance_m)
+    k = brake_m_s2 * lead_s
+    return -k + math.sqrt(k * k + 2.0 * brake_m_s2 * distance_m)
 
 
 def _clip_norm_xy(vn: float, ve: float, limit: float) -> tuple[float, float]:
@@ -275,17 +293,41 @@ class Kinematics:
         wind: WindModel | None = None,
         state: VehicleState | None = None,
         response: Response | None = None,
+        auto_response: Response | None = None,
     ) -> None:
         self.limits = limits or KinematicLimits()
         self.wind = wind
         self.state = state or VehicleState()
-        self.response = response
+        self.response = response  # for offboard setpoints (and everything without the next)
+        self.auto_response = auto_response  # for the autopilot's own modes and holds
+        self._active: Response | None = None
+        self._prev_want: Vec3 | None = None
         self._rs = _ResponseState()
         self._rs.reset(self.state.velocity_ned_m_s)
 
+    def braking_m_s2(self) -> tuple[float, float]:
+        """The deceleration (horizontal, vertical) a position target plans its approach with."""
+        r = self.auto_response or self.response
+        if isinstance(r, ShapedResponse):
+            return r.accel_xy_m_s2, r.accel_z_m_s2
+        if isinstance(r, PidResponse):
+            return r.braking_m_s2, r.braking_m_s2
+        return self.limits.max_accel_m_s2, self.limits.max_accel_m_s2
+
+    def braking_lead_s(self) -> float:
+        """The time the response takes to brake fully (its lag, the jerk ramp and the shaping's
+        own lag behind a changing target, 1 / (jerk / accel)), s."""
+        r = self.auto_response or self.response
+        if isinstance(r, ShapedResponse):
+            return r.lag_s + 1.5 * max(r.accel_xy_m_s2 / r.jerk_xy_m_s3,
+                                       r.accel_z_m_s2 / r.jerk_z_m_s3)
+        if isinstance(r, PidResponse):
+            return r.thrust_lag_s
+        return 0.0
+
     def stopping_lead_s(self, speed_m_s: float) -> float:
         """How far ahead (in seconds of the current velocity) the vehicle comes to rest."""
-        r = self.response
+        r = self.auto_response or self.response
         if isinstance(r, ShapedResponse):
             return r.lag_s + r.accel_xy_m_s2 / (2.0 * r.jerk_xy_m_s3) + speed_m_s / (
                 2.0 * r.accel_xy_m_s2)
@@ -293,17 +335,48 @@ class Kinematics:
             return r.thrust_lag_s + 1.0 / (r.p_xy_1_s + r.drag_1_s)
         return self.limits.velocity_tau_s + speed_m_s / (2.0 * self.limits.max_accel_m_s2)
 
-    def _respond(self, want: Vec3, dt_s: float) -> Vec3:
+    def rest_offset_m(self, max_s: float = 20.0, dt_s: float = MAX_SUBSTEP_S) -> Vec3 | None:
+        """Where (NED offset from here) the response model brings the vehicle to rest if it is
+        commanded to stop now (None without a response model): the braking is simulated on a
+        copy of the controller's state, without wind."""
+        r = self.auto_response or self.response
+        if r is None:
+            return None
+        saved_state, saved_rs = self.state, self._rs
+        if r is not self._active:
+            self._rs = _ResponseState()
+            self._rs.reset(self.state.velocity_ned_m_s)
+        self._rs = _ResponseState(list(saved_rs.shaped_v), list(saved_rs.shaped_a),
+                                  list(saved_rs.integral), list(saved_rs.accel))
+        offset = [0.0, 0.0, 0.0]
+        try:
+            for _ in range(round(max_s / dt_s)):
+                vel = self._respond(r, (0.0, 0.0, 0.0), dt_s)
+                offset = [o + vi * dt_s for o, vi in zip(offset, vel, strict=True)]
+                self.state = replace(self.state, vn_m_s=vel[0], ve_m_s=vel[1], vd_m_s=vel[2])
+                if max(abs(x) for x in vel) < 0.01 and max(abs(a) for a in self._rs.accel
+                                                            + self._rs.shaped_a) < 0.05:
+                    break
+        finally:
+            self.state, self._rs = saved_state, saved_rs
+        return (offset[0], offset[1], offset[2])
+
+    def _response_for(self, command: MotionCommand) -> Response | None:
+        if command.offboard or self.auto_response is None:
+            return self.response
+        return self.auto_response
+
+    def _respond(self, r: Response, want: Vec3, dt_s: float,
+                 want_accel: Vec3 = (0.0, 0.0, 0.0)) -> Vec3:
         """The velocity after dt_s of the response model towards `want` (no wind, in the air)."""
         s = self.state
         v = s.velocity_ned_m_s
-        r = self.response
         rs = self._rs
         if isinstance(r, ShapedResponse):
-            _shape_axis_group(rs.shaped_v, rs.shaped_a, want[:2], (0, 1), r.accel_xy_m_s2,
-                              r.jerk_xy_m_s3, dt_s)
-            _shape_axis_group(rs.shaped_v, rs.shaped_a, want[2:], (2,), r.accel_z_m_s2,
-                              r.jerk_z_m_s3, dt_s)
+            _shape_axis_group(rs.shaped_v, rs.shaped_a, want[:2], want_accel[:2], (0, 1),
+                              r.accel_xy_m_s2, r.jerk_xy_m_s3, dt_s)
+            _shape_axis_group(rs.shaped_v, rs.shaped_a, want[2:], want_accel[2:], (2,),
+                              r.accel_z_m_s2, r.jerk_z_m_s3, dt_s)
             alpha = 1.0 - math.exp(-dt_s / r.lag_s)
             vn, ve, vd = (vi + (t - vi) * alpha for vi, t in zip(v, rs.shaped_v, strict=True))
             return (vn, ve, vd)
@@ -346,10 +419,12 @@ class Kinematics:
             vn, ve, vd = (lim.position_gain_1_s * d for d in (dn, de, dd))
             # never faster than what still lets the vehicle stop at the target
             dist_xy = math.hypot(dn, de)
-            stop_xy = math.sqrt(2.0 * lim.max_accel_m_s2 * 0.5 * dist_xy)
+            brake_xy, brake_z = self.braking_m_s2()
+            lead_s = self.braking_lead_s()
+            stop_xy = _stoppable_speed(dist_xy, 0.5 * brake_xy, lead_s)
             cap_xy = min(stop_xy, command.speed_xy_m_s or lim.max_speed_xy_m_s)
             vn, ve = _clip_norm_xy(vn, ve, cap_xy)
-            stop_z = math.sqrt(2.0 * lim.max_accel_m_s2 * 0.5 * abs(dd))
+            stop_z = _stoppable_speed(abs(dd), 0.5 * brake_z, lead_s)
             vd = max(-stop_z, min(stop_z, vd))
         else:
             vn = ve = vd = 0.0
@@ -400,8 +475,21 @@ class Kinematics:
             if self.wind is not None:
                 self.wind.step(dt_s)
             return
-        if motors_on and self.response is not None:
-            vn, ve, vd = self._respond(want, dt_s)
+        response = self._response_for(command) if motors_on else None
+        if response is not self._active:
+            self._rs.reset(s.velocity_ned_m_s)  # a new controller starts from the motion
+            self._active = response
+            self._prev_want = None
+        if response is not None:
+            # a velocity derived from a position target changes as the vehicle closes in: its
+            # rate of change is fed forward (AC_PosControl shapes position targets so)
+            want_accel: Vec3 = (0.0, 0.0, 0.0)
+            derived = command.velocity_ned_m_s is None and command.position_ned_m is not None
+            if derived and self._prev_want is not None and dt_s > 0.0:
+                fn, fe, fd = ((w - p) / dt_s for w, p in zip(want, self._prev_want, strict=True))
+                want_accel = (fn, fe, fd)
+            self._prev_want = want if derived else None
+            vn, ve, vd = self._respond(response, want, dt_s, want_accel)
         else:
             alpha = 1.0 - math.exp(-dt_s / lim.velocity_tau_s)
             dvn, dve, dvd = ((w - v) * alpha

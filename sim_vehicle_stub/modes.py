@@ -191,6 +191,7 @@ def enter_mode(v: Vehicle, mode: FlightMode, now_s: float, reason: str) -> None:
     previous = v.mode
     v.mode = mode
     v.hold_target = v.stopping_point()
+    v.hold_braked = False
     v.hold_yaw_rad = s.yaw_rad
     if mode.behaviour is Behaviour.EXTERNAL:
         v.guided_stopped = False

@@ -118,6 +118,10 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_Z_VEL_I_ACC", 2.0, _F, 0.2, 3.0, "vertical velocity I gain, 1/s^2"),
     ParamSpec("MPC_Z_VEL_D_ACC", 0.0, _F, 0.0, 2.0, "vertical velocity D gain"),
     ParamSpec("MPC_TILTMAX_AIR", 45.0, _F, 20.0, 89.0, "maximum tilt in the air, deg"),
+    ParamSpec("MPC_ACC_HOR", 3.0, _F, 2.0, 15.0, "auto modes: horizontal acceleration, m/s^2"),
+    ParamSpec("MPC_ACC_UP_MAX", 4.0, _F, 2.0, 15.0, "auto modes: climb acceleration, m/s^2"),
+    ParamSpec("MPC_ACC_DOWN_MAX", 3.0, _F, 2.0, 15.0, "auto modes: descent acceleration, m/s^2"),
+    ParamSpec("MPC_JERK_AUTO", 4.0, _F, 1.0, 80.0, "auto modes: jerk, m/s^3"),
     ParamSpec("SIH_MASS", 1.0, _F, 0.0, 1e3, "SITL SIH airframe mass, kg"),
     ParamSpec("SIH_KDV", 1.0, _F, 0.0, 100.0, "SITL SIH linear drag, N/(m/s)"),
 )

@@ -101,7 +101,7 @@ def parse_setpoint(v: Vehicle, msg: MAVLinkMessage) -> tuple[MotionCommand, bool
         if body and yaw is not None:
             yaw = wrap_pi(s.yaw_rad + yaw)
         return MotionCommand(position_ned_m=(x, y, z), yaw_rad=yaw,
-                             yaw_rate_rad_s=yaw_rate), False
+                             yaw_rate_rad_s=yaw_rate, offboard=True), False
     vx, vy, vz = float(msg.vx), float(msg.vy), float(msg.vz)
     if not finite(vx, vy, vz) or math.sqrt(vx * vx + vy * vy + vz * vz) > (
             MAX_SETPOINT_SPEED_M_S):
@@ -109,7 +109,10 @@ def parse_setpoint(v: Vehicle, msg: MAVLinkMessage) -> tuple[MotionCommand, bool
     if body:
         vx, vy = vx * cos_y - vy * sin_y, vx * sin_y + vy * cos_y
     return MotionCommand(velocity_ned_m_s=(vx, vy, vz), yaw_rad=yaw,
-                         yaw_rate_rad_s=yaw_rate), True
+                         yaw_rate_rad_s=yaw_rate, offboard=True), True
+
+
+HOLD_BRAKE_SPEED_M_S = 0.3
 
 
 def motion_command(v: Vehicle, now_s: float) -> MotionCommand:
@@ -162,7 +165,15 @@ def land_command(v: Vehicle, north_m: float, east_m: float) -> MotionCommand:
 
 
 def hold_command(v: Vehicle) -> MotionCommand:
-    """Hold the hold point and heading."""
+    """Hold the hold point and heading. With the autopilots' response model a moving vehicle
+    first brakes (a zero velocity target, as GUIDED's timeout and the holds do) to the hold point,
+    its stopping point; then the point is held."""
+    s = v.state
+    if not v.hold_braked:
+        moving = math.sqrt(s.vn_m_s**2 + s.ve_m_s**2 + s.vd_m_s**2) > HOLD_BRAKE_SPEED_M_S
+        if v.kin.response is not None and moving:
+            return MotionCommand(velocity_ned_m_s=(0.0, 0.0, 0.0), yaw_rad=v.hold_yaw_rad)
+        v.hold_braked = True
     return MotionCommand(position_ned_m=v.hold_target, yaw_rad=v.hold_yaw_rad)
 
 
@@ -177,6 +188,9 @@ def after_motion(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
             and abs(s.down_m - v.takeoff_down_m) < TARGET_REACHED_M):
         enter_mode(v, v.personality.mode_by_name(v.personality.hold_mode),
                    now_s, "takeoff complete")
+        # PX4's navigator loiters at the take-off setpoint (not where it was when it got close)
+        v.hold_target = (v.hold_target[0], v.hold_target[1], v.takeoff_down_m)
+        v.hold_braked = True
         v.takeoff_down_m = None
     if behaviour is Behaviour.EXTERNAL and v.guided_takeoff_down_m is not None and abs(
             s.down_m - v.guided_takeoff_down_m) < TARGET_REACHED_M:

@@ -121,7 +121,8 @@ class Vehicle:
             if config.wind_speed_m_s > 0.0 else None
         )
         self.kin = Kinematics(self.limits_from_params(), wind,
-                              response=self.response_from_params())
+                              response=self.response_from_params(),
+                              auto_response=self.auto_response_from_params())
         self.missions = MissionStore(self.sysid, self.compid, self.plane)
         self.counters = Counters()
         self.boot_s = now_s
@@ -129,6 +130,7 @@ class Vehicle:
         self.armed = False
         self.mode: FlightMode = self.personality.mode_by_name(self.personality.boot_mode)
         self.hold_target: Vec3 = (0.0, 0.0, 0.0)
+        self.hold_braked = True  # False: braking to hold_target (its stopping point) first
         self.hold_yaw_rad = 0.0
         self.setpoint: Setpoint | None = None
         self.last_setpoint_s: float | None = None  # the newest valid setpoint, in any mode
@@ -206,6 +208,19 @@ class Vehicle:
             accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0, jerk_z_m_s3=p["PSC_JERK_Z"],
         )
 
+    def auto_response_from_params(self) -> Response | None:
+        """PX4's own modes (take-off, holds, RTL, land) fly a jerk-limited trajectory
+        (MPC_ACC_HOR, MPC_JERK_AUTO, MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX); ArduPilot's modes are
+        shaped as its GUIDED targets are (None: the same response)."""
+        if not self.config.realistic_response or self.personality.name != "px4":
+            return None
+        p = self.params
+        return ShapedResponse(
+            accel_xy_m_s2=p["MPC_ACC_HOR"], jerk_xy_m_s3=p["MPC_JERK_AUTO"],
+            accel_z_m_s2=min(p["MPC_ACC_UP_MAX"], p["MPC_ACC_DOWN_MAX"]),
+            jerk_z_m_s3=p["MPC_JERK_AUTO"],
+        )
+
     def p(self, px4_name: str, ardupilot_name: str, ardupilot_scale: float = 1.0) -> float:
         if self.personality.name == "px4":
             return self.params[px4_name]
@@ -246,6 +261,9 @@ class Vehicle:
         s = self.state
         if s.on_ground:
             return (s.north_m, s.east_m, 0.0)
+        rest = self.kin.rest_offset_m()
+        if rest is not None:
+            return (s.north_m + rest[0], s.east_m + rest[1], min(0.0, s.down_m + rest[2]))
         speed = math.sqrt(s.vn_m_s**2 + s.ve_m_s**2 + s.vd_m_s**2)
         lead_s = self.kin.stopping_lead_s(speed)
         return (s.north_m + s.vn_m_s * lead_s, s.east_m + s.ve_m_s * lead_s,

@@ -144,6 +144,7 @@ class VehicleCore:
         if changed and name is not None:
             v.kin.limits = v.limits_from_params()
             v.kin.response = v.response_from_params()
+            v.kin.auto_response = v.auto_response_from_params()
             _log.info("param %s = %s", name, v.params[name])
         return replies
 

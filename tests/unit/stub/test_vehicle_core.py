@@ -158,8 +158,8 @@ def test_ardupilot_guided_timeout_is_a_parameter():
     assert c.vehicle.state.down_m == pytest.approx(-5.0, abs=0.3)
     velocity(c, t, 2.0, 0.0, 0.0)
     t = run(c, t, t + 1.4)
-    assert c.vehicle.state.vn_m_s == pytest.approx(2.0, abs=0.05)
-    t = run(c, t, t + 2.0)
+    assert 1.5 < c.vehicle.state.vn_m_s < 2.0  # on its jerk-limited way to 2 m/s
+    t = run(c, t, t + 3.0)  # timed out at 1.5 s; the jerk-limited braking takes about 2 s
     assert abs(c.vehicle.state.vn_m_s) < 0.05
     assert c.vehicle.mode.name == "GUIDED"
 
@@ -339,7 +339,8 @@ def test_ardupilot_velocity_target_during_takeoff_ends_it_and_is_followed():
     t = run(c, t, t + 3.0, each=lambda t: velocity(c, t, 2.0, 0.0, 0.0))
     assert c.vehicle.state.vn_m_s == pytest.approx(2.0, abs=0.05)
     s = c.vehicle.state
-    assert abs(s.vd_m_s) < 0.05 and -s.down_m < climbed + 2.0  # no more climb
+    # no more climb once the vertical shaping (WPNAV_ACCEL_Z 1 m/s/s) has stopped it
+    assert abs(s.vd_m_s) < 0.05 and -s.down_m < climbed + 4.5
 
 
 def test_ardupilot_target_while_landed_keeps_it_on_the_ground():
