@@ -7,7 +7,9 @@ convex (a square and an irregular convex hexagon of the same area) and one conca
 holes; time is wall time of `plan_local` (partition, coverage, timing, metrics), best of
 `--repeat` runs. The path ratio is the coverage path length (entry legs excluded) over the
 lower bound area / lane spacing. Targets: the paper's case under 1 s, 10 km^2 with 100 drones
-under 30 s, ratio at most 1.15 on convex areas.
+under 30 s, ratio at most 1.15 on convex areas. Then the energy estimate (the worst drone's
+flight time, events allowance and battery share) with each profile in deploy/vehicles/, with and
+without `fit_battery="sorties"`.
 """
 
 from __future__ import annotations
@@ -23,11 +25,13 @@ from shapely import affinity
 from shapely.geometry import Polygon, box
 
 from groundstation.cli import main as cli_main
+from groundstation.planning.energy import load_profile
 from groundstation.planning.planner import PlanOptions, PlanResult, plan_local
 from swarmcore.errors import PlanError
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
 
 ORIGIN = GeoPoint(42.63, 13.29)
+VEHICLES = Path(__file__).resolve().parents[1] / "deploy" / "vehicles"
 
 
 def square(area_m2: float) -> Polygon:
@@ -93,6 +97,7 @@ def main() -> None:
                     f"{100 * r.totals.covered_fraction:.2f} % | {_balance(r):.5f} |",
                     flush=True,
                 )
+    energy(args.quick)
     if args.no_end_to_end:
         return
     print()
@@ -100,6 +105,48 @@ def main() -> None:
     print("|---|---|---|")
     print(f"| paper's case 600 m x 100 m | 3 | {end_to_end(box(0, 0, 600, 100), 3):.2f} |")
     print(f"| 10 km² square | 100 | {end_to_end(square(10e6), 100):.2f} |")
+
+
+def energy(quick: bool) -> None:
+    """The energy estimate of the paper's layout (launch points 15 m south, recruit distance
+    1000 m, as `groundstation simulate` plans it) with each shipped vehicle profile, and what
+    splitting into sorties costs in planning time."""
+    print()
+    print("| case | profile | flight | events | battery | fits | sorties | time (s) |")
+    print("|---|---|---|---|---|---|---|---|")
+    starts = [(100.0, -15.0), (300.0, -15.0), (500.0, -15.0)]
+    cases: list[tuple[str, Polygon, int, list[tuple[float, float]] | None, float]] = [
+        ("paper, recruit 1000 m", box(0, 0, 600, 100), 3, starts, 1000.0),
+        ("paper, recruit 300 m", box(0, 0, 600, 100), 3, starts, 300.0),
+    ]
+    if not quick:
+        cases.append(("10 km² square", square(10e6), 100, None, 300.0))
+    for name, area, n, launch, recruit_m in cases:
+        for path in sorted(VEHICLES.glob("*.yaml")):
+            profile = load_profile(path)
+            for fit in ("warn", "sorties"):
+                opts = PlanOptions(vehicle=profile, fit_battery=fit, recruit_distance_m=recruit_m)
+                t0 = time.perf_counter()
+                try:
+                    r = plan_local(area, [], n, ORIGIN, opts, launch)
+                except PlanError as exc:
+                    print(
+                        f"| {name} | {profile.name} | | | | {fit}: refused "
+                        f"({exc.reason.split(':')[0]}) | | |"
+                    )
+                    continue
+                elapsed = time.perf_counter() - t0
+                worst = max(
+                    (d.energy for d in r.plan.drones.values() if d.energy is not None),
+                    key=lambda e: e.battery_share,
+                )
+                sorties = max(len(d.sorties) for d in r.plan.drones.values())
+                print(
+                    f"| {name} | {profile.name} | {worst.flight_time_s:.0f} s | "
+                    f"{worst.event_time_s:.0f} s | {100 * worst.battery_share:.0f} % | "
+                    f"{'yes' if worst.fits else 'no'} | {fit}: {sorties or 1} | {elapsed:.2f} |",
+                    flush=True,
+                )
 
 
 def end_to_end(area: Polygon, n: int) -> float:

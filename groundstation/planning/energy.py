@@ -18,6 +18,7 @@ with D, the way to the target, the smaller of the recruit distance and the area'
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from collections.abc import Callable
@@ -27,7 +28,7 @@ from pathlib import Path
 from groundstation.planning.routing import Point
 from groundstation.planning.timing import knots_for_path
 from swarmcore.errors import PlanError
-from swarmcore.plan import EnergyEstimate, Knot, Sortie, VehicleProfile
+from swarmcore.plan import EnergyEstimate, Knot, Sortie, Trajectory, VehicleProfile
 from swarmcore.yamlfile import read_mapping, validated
 
 DEFAULT_PROFILE = VehicleProfile.model_validate({})
@@ -165,23 +166,45 @@ def transit_flight(ctx: SortieContext, a: Point, b: Point) -> tuple[Flight, list
     return knots_flight(ctx.profile, knots), path
 
 
-class _Along:
-    """Cumulative time and charge along the knots, and each knot's place."""
+BREAK_STEP_S = 5.0
+"""Sorties may break the patrol at its stops (corners) and every this many seconds between."""
 
-    def __init__(self, profile: VehicleProfile, knots: list[Knot]) -> None:
-        self.knots = knots
-        self.index = {k[0]: i for i, k in enumerate(knots)}
+
+class _Along:
+    """Time and charge along a trajectory from its start to any time, and where it is then."""
+
+    def __init__(self, profile: VehicleProfile, trajectory: Trajectory) -> None:
+        self.profile = profile
+        self.trajectory = trajectory
+        self.knots = trajectory.knots
+        self.times = [k[0] for k in self.knots]
         self.cumulative = [Flight()]
-        for k0, k1 in itertools.pairwise(knots):
+        for k0, k1 in itertools.pairwise(self.knots):
             self.cumulative.append(self.cumulative[-1] + knots_flight(profile, [k0, k1]))
 
+    def flight_to(self, t_s: float) -> Flight:
+        i = min(max(bisect.bisect_right(self.times, t_s) - 1, 0), len(self.knots) - 1)
+        base = self.cumulative[i]
+        if i == len(self.knots) - 1 or t_s <= self.times[i]:
+            return base
+        k0, k1 = self.knots[i], self.knots[i + 1]
+        period, tau = k1[0] - k0[0], t_s - k0[0]
+        if math.dist(k0[1:4], k1[1:4]) < 1e-6:  # turning on the spot
+            return base + _at(tau, self.profile.turn_current_a or self.profile.hover_current_a)
+        if k0[5] + k1[5] > 0.0:
+            speed_then = k0[5] + (k1[5] - k0[5]) * tau / period
+            mean = 0.5 * (k0[5] + speed_then)
+        else:
+            mean = math.dist(k0[1:4], k1[1:4]) / period
+        return base + _at(tau, current_a(self.profile, mean))
+
     def between(self, t0_s: float, t1_s: float) -> Flight:
-        a, b = self.cumulative[self.index[t0_s]], self.cumulative[self.index[t1_s]]
+        a, b = self.flight_to(t0_s), self.flight_to(t1_s)
         return Flight(b.time_s - a.time_s, b.charge_mah - a.charge_mah)
 
     def point(self, t_s: float) -> Point:
-        k = self.knots[self.index[t_s]]
-        return (k[1], k[2])
+        (x, y, _, _), _ = self.trajectory.sample(t_s)
+        return (x, y)
 
 
 def _sortie_flight(ctx: SortieContext, along: _Along, t0_s: float, t1_s: float) -> Flight:
@@ -189,22 +212,32 @@ def _sortie_flight(ctx: SortieContext, along: _Along, t0_s: float, t1_s: float) 
     transit back unless it is the end, and the landing (without the events allowance)."""
     flight = climb_flight(ctx.profile, ctx.height_m) + landing_flight(ctx.profile, ctx.height_m)
     flight += along.between(t0_s, t1_s)
-    if t0_s > along.knots[0][0]:
+    if t0_s > along.times[0]:
         flight += transit_flight(ctx, ctx.launch, along.point(t0_s))[0]
-    if t1_s < along.knots[-1][0]:
+    if t1_s < along.times[-1]:
         flight += transit_flight(ctx, along.point(t1_s), ctx.launch)[0]
     return flight
 
 
-def split_sorties(ctx: SortieContext, knots: list[Knot]) -> list[Sortie]:
-    """The trajectory split at patrol stops (corners inside the patrol window, where the drone is
-    at rest) into sorties that each fit the battery with the reserve and the events allowance,
-    greedily (each sortie as long as it can be); PlanError if even the stretch from one stop to
-    the next does not fit with its transits."""
-    along = _Along(ctx.profile, knots)
+def _break_times(knots: list[Knot], window_s: tuple[float, float]) -> list[float]:
+    """Where a sortie may end: the patrol's stops and every BREAK_STEP_S between (inside the
+    patrol window), then the trajectory's end."""
+    w0, w1 = window_s
+    stops = {k[0] for k in knots if k[5] == 0.0 and w0 < k[0] < w1}
+    n = int((w1 - w0) / BREAK_STEP_S)
+    grid = {round(w0 + i * BREAK_STEP_S, 4) for i in range(1, n + 1)}
+    return [*sorted(t for t in stops | grid if w0 < t < w1), knots[-1][0]]
+
+
+def split_sorties(ctx: SortieContext, trajectory: Trajectory) -> list[Sortie]:
+    """The trajectory split into sorties that each fit the battery with the reserve and the
+    events allowance, greedily (each sortie as long as it can be), at the patrol's stops or on its
+    legs (every BREAK_STEP_S); PlanError if even BREAK_STEP_S of patrol does not fit with the
+    transits."""
+    along = _Along(ctx.profile, trajectory)
+    knots = trajectory.knots
     usable = ctx.profile.usable_mah - ctx.events.charge_mah
-    w0, w1 = ctx.patrol_window_s
-    ends = [k[0] for k in knots if k[5] == 0.0 and w0 < k[0] < w1] + [knots[-1][0]]
+    ends = _break_times(knots, ctx.patrol_window_s)
     sorties: list[Sortie] = []
     start = knots[0][0]
     while start < knots[-1][0]:
@@ -218,8 +251,8 @@ def split_sorties(ctx: SortieContext, knots: list[Knot]) -> list[Sortie]:
             first = _sortie_flight(ctx, along, start, min(e for e in ends if e > start))
             need = (first.charge_mah + ctx.events.charge_mah) / ctx.profile.capacity_mah
             raise PlanError(
-                f"cannot split the patrol into sorties that fit the battery: the stretch from "
-                f"t = {start:.0f} s to the next stop needs {100 * need:.0f} % of "
+                f"cannot split the patrol into sorties that fit the battery: from t = "
+                f"{start:.0f} s the shortest sortie needs {100 * need:.0f} % of "
                 f"{ctx.profile.capacity_mah:.0f} mAh with its transits and the events allowance, "
                 f"more than the {100 * (1 - ctx.profile.reserve_frac):.0f} % usable"
             )
@@ -236,15 +269,15 @@ def split_sorties(ctx: SortieContext, knots: list[Knot]) -> list[Sortie]:
 
 
 def sortie_transits(
-    ctx: SortieContext, knots: list[Knot], sorties: list[Sortie]
+    ctx: SortieContext, trajectory: Trajectory, sorties: list[Sortie]
 ) -> list[list[Point]]:
     """The transit paths the sorties add (launch point to break point and back)."""
-    along = _Along(ctx.profile, knots)
+    along = _Along(ctx.profile, trajectory)
     legs: list[list[Point]] = []
     for s in sorties:
-        if s.patrol_from_s > knots[0][0]:
+        if s.patrol_from_s > along.times[0]:
             legs.append(transit_flight(ctx, ctx.launch, along.point(s.patrol_from_s))[1])
-        if s.patrol_to_s < knots[-1][0]:
+        if s.patrol_to_s < along.times[-1]:
             legs.append(transit_flight(ctx, along.point(s.patrol_to_s), ctx.launch)[1])
     return [leg for leg in legs if len(leg) >= 2]
 

@@ -459,10 +459,10 @@ def _energy(
                 patrol_window_s=window_of[d.sysid],
             )
             try:
-                sorties = split_sorties(ctx, knots)
+                sorties = split_sorties(ctx, d.trajectory)
             except PlanError as exc:
                 raise PlanError(f"drone {d.sysid}: {exc}") from None
-            legs = sortie_transits(ctx, knots, sorties)
+            legs = sortie_transits(ctx, d.trajectory, sorties)
         elif not whole.fits:
             warnings.append(
                 f"drone {d.sysid}'s flight needs {100 * whole.battery_share:.0f} % of its "

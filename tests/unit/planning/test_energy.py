@@ -271,9 +271,7 @@ def test_sorties_split_the_patrol_into_flights_that_fit(
         for a, b in itertools.pairwise(sorties):
             assert a.patrol_to_s == b.patrol_from_s
             assert window[0] < a.patrol_to_s < window[1]
-            # A break is a stop on the patrol: the drone is at rest there.
-            (x, y, _, _), (vx, vy, _, _) = traj.sample(a.patrol_to_s)
-            assert math.hypot(vx, vy) == 0.0
+            (x, y, _, _), _ = traj.sample(a.patrol_to_s)
             # The way from the launch point to the break point and back is inside the keep-in.
             line = LineString([drone.start_m, (x, y)])
             assert keep_in.buffer(1e-6).covers(line)
