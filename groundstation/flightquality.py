@@ -25,10 +25,13 @@ Definitions (mission ENU, horizontal unless said otherwise, mission time in s):
   (the union of the plan's regions) over the leg; 0 when it never leaves.
 - **Phase 3 duration**: the ring-formed time minus the confirmation time (the first CONFIRMED
   alert), both as the report's mission time.
-- **Patrol tracking error**: at each companion tick in `patrol` with a TRACK objective, more
-  than `PATROL_SETTLE_S` after entering the patrol, the horizontal distance between the
-  vehicle's truth position at that tick's time and the plan's reference w(tau) at the tick's
-  patrol time tau; median, 95th percentile and max. (Heights: `runlogs.patrol_heights`.)
+- **Patrol tracking error**: the horizontal distance between the vehicle's truth position at
+  a companion tick's time and the plan's reference w(tau) at the tick's patrol time tau, at
+  each tick in `patrol` with a TRACK objective; median, 95th percentile and max. A stretch of
+  TRACK ticks (after the take-off, after a rejoin from Phase 2 or 3) counts from
+  `PATROL_SETTLE_S` after its start and once the error has come within `CAUGHT_M` (the
+  mission's rejoin tolerance): the catching-up before is a *rejoin transient*, reported
+  apart as its largest error (`rejoin_max_error_m`). (Heights: `runlogs.patrol_heights`.)
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ RESAMPLE_S = 0.1
 SMOOTH_WINDOW_S = 6.0
 MIN_SPEED_M_S = 0.5
 MIN_TURN_RADIUS_M = 30.0
+CAUGHT_M = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -210,32 +214,41 @@ def approach_legs(logs: RunLogs) -> list[ApproachLeg]:
     return legs
 
 
-def patrol_tracking_errors_m(logs: RunLogs, sysid: int) -> np.ndarray:
-    """Per tracked patrol tick, the horizontal truth-vs-reference error (module docstring)."""
+def patrol_tracking_errors_m(logs: RunLogs, sysid: int) -> tuple[np.ndarray, float]:
+    """Per tracked patrol tick, the horizontal truth-vs-reference error, and the largest error
+    of the rejoin transients (module docstring)."""
     track = logs.tracks[sysid]
     if len(track.t_s) < 2:
-        return np.zeros(0)
+        return np.zeros(0), 0.0
     trajectory = logs.plan.drones[sysid].trajectory
-    starts = [a for a, _ in track.phase_intervals("patrol", logs.t_of)]
-    times: list[float] = []
-    refs: list[tuple[float, float]] = []
+    stretches: list[list[tuple[float, float]]] = []  # per TRACK stretch: (t, error)
+    current: list[tuple[float, float]] | None = None
     for tick in track.ticks:
         if tick.phase != "patrol" or tick.mode != "TRACK" or tick.patrol_t_s is None:
+            current = None
             continue
         t = logs.t_of(tick)
-        entered = max((a for a in starts if a <= t), default=None)
-        if entered is None or t < entered + PATROL_SETTLE_S:
-            continue
         if not track.t_s[0] <= t <= track.t_s[-1]:
             continue
+        if current is None:
+            current = []
+            stretches.append(current)
         (x, y, _, _), _ = trajectory.sample(tick.patrol_t_s)
-        times.append(t)
-        refs.append((x, y))
-    if not times:
-        return np.zeros(0)
-    t_arr = np.array(times)
-    truth = np.stack([np.interp(t_arr, track.t_s, track.xyz_m[:, k]) for k in range(2)], 1)
-    return np.asarray(np.linalg.norm(truth - np.array(refs), axis=1))
+        px = float(np.interp(t, track.t_s, track.xyz_m[:, 0]))
+        py = float(np.interp(t, track.t_s, track.xyz_m[:, 1]))
+        current.append((t, math.hypot(px - x, py - y)))
+    tracked: list[float] = []
+    transient_max = 0.0
+    for stretch in stretches:
+        start = stretch[0][0]
+        caught = False
+        for t, error in stretch:
+            caught = caught or (t >= start + PATROL_SETTLE_S and error <= CAUGHT_M)
+            if caught:
+                tracked.append(error)
+            else:
+                transient_max = max(transient_max, error)
+    return np.array(tracked), transient_max
 
 
 def _stats(values: np.ndarray) -> dict[str, float] | None:
@@ -253,14 +266,19 @@ def flight_quality(logs: RunLogs) -> dict[str, Any]:
     confirmed = _first_confirmed_s(logs)
     formed = ring_formed_s(logs)
     phase3 = None if confirmed is None or formed is None else round(formed - confirmed, 2)
+    tracking: dict[str, dict[str, float] | None] = {}
+    rejoin: dict[str, float] = {}
+    for sysid in sorted(logs.tracks):
+        errors, transient = patrol_tracking_errors_m(logs, sysid)
+        tracking[str(sysid)] = _stats(errors)
+        rejoin[str(sysid)] = round(transient, 2)
     return {
         "confirmed_s": None if confirmed is None else round(confirmed, 2),
         "ring_formed_s": None if formed is None else round(formed, 2),
         "phase3_duration_s": phase3,
         "approach": {str(leg.sysid): leg.as_dict() for leg in approach_legs(logs)},
-        "patrol_tracking_error_m": {
-            str(s): _stats(patrol_tracking_errors_m(logs, s)) for s in sorted(logs.tracks)
-        },
+        "patrol_tracking_error_m": tracking,
+        "rejoin_max_error_m": rejoin,
         "definitions": "groundstation/flightquality.py",
     }
 
@@ -284,5 +302,7 @@ def flight_quality_lines(section: dict[str, Any]) -> list[str]:
             f"{s}: -" if e is None else f"{s}: {e['median']:.2f}/{e['p95']:.2f}/{e['max']:.2f} m"
             for s, e in errors.items()
         )
+        + "; rejoin transients up to "
+        + ", ".join(f"{s}: {e:.1f} m" for s, e in section["rejoin_max_error_m"].items())
     )
     return lines
