@@ -20,8 +20,10 @@ DEFAULT_LAUNCH_DISTANCE_M = 15.0
 VEHICLE_PARAMS: dict[str, dict[str, float]] = {
     # What deploy/px4-params.txt and deploy/ardupilot-params.parm set on a real drone, for the
     # stub vehicles to fly with the same failsafe choices (tests/unit/test_deploy_files.py).
-    "px4": {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5},
-    "ardupilot": {"GUID_TIMEOUT": 3},
+    # The pack: 10000 mAh until the plan's vehicle profile sets it (the default quad's 3300 mAh
+    # lasts about 7 minutes; the simulated paper mission flies about 10).
+    "px4": {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5, "BAT1_CAPACITY": 10000.0},
+    "ardupilot": {"GUID_TIMEOUT": 3, "BATT_CAPACITY": 10000.0},
 }
 PAPER_TARGET_M = (26.4166, 72.2725)
 REGION_W_M, REGION_H_M = 200.0, 100.0

@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "did before its PR #27343")
     p.add_argument("--guided-timeout-s", type=_positive, default=None,
                    help="ArduPilot GUID_TIMEOUT")
-    p.add_argument("--battery-mah", type=_positive, default=None, help="battery capacity")
+    p.add_argument("--battery-mah", type=_positive, default=None,
+                   help="battery capacity, mAh (default 3300, as ArduCopter SITL's copter)")
     p.add_argument("--wind-speed-m-s", type=_non_negative, default=0.0)
     p.add_argument("--wind-seed", type=int, default=0)
     p.add_argument("--gps-noise-m", type=_non_negative, default=0.0)
