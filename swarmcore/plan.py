@@ -252,8 +252,9 @@ class Metrics(_Model):
 class VehicleProfile(_Model):
     """A vehicle's energy figures (`deploy/vehicles/*.yaml`): what the planner's energy model
     (`groundstation.planning.energy`) needs. The defaults are ArduCopter SITL's default quad
-    (3300 mAh `BATT_CAPACITY`, about 28 A in hover and cruise: 10 % every 40 s, docs/planning.md)
-    and its default climb and landing speeds (`WPNAV_SPEED_UP`, `WPNAV_SPEED_DN`, `LAND_SPEED`,
+    (3300 mAh `BATT_CAPACITY`; the currents measured on its SITL, docs/stub.md "Battery": 28.1 A
+    hover, 28.3 A at 5 m/s, 29.9 A climbing at 2 m/s (30.4 A at 2.5 m/s), 27.4 A descending) and
+    its default climb and landing speeds (`WPNAV_SPEED_UP`, `WPNAV_SPEED_DN`, `LAND_SPEED`,
     `LAND_ALT_LOW`)."""
 
     name: str = Field("arducopter-sitl-quad", min_length=1)
@@ -261,14 +262,14 @@ class VehicleProfile(_Model):
     reserve_frac: float = Field(
         0.2, ge=0.0, lt=1.0, description="share of the capacity kept in reserve on landing"
     )
-    hover_current_a: float = Field(28.0, gt=0.0, description="current in hover, A")
-    cruise_current_a: float = Field(28.0, gt=0.0, description="current at cruise_speed_m_s, A")
+    hover_current_a: float = Field(28.1, gt=0.0, description="current in hover, A")
+    cruise_current_a: float = Field(28.3, gt=0.0, description="current at cruise_speed_m_s, A")
     cruise_speed_m_s: float = Field(
         5.0, gt=0.0, description="the speed cruise_current_a was measured at, m/s"
     )
-    climb_current_a: float = Field(28.0, gt=0.0, description="current while climbing, A")
+    climb_current_a: float = Field(30.4, gt=0.0, description="current while climbing, A")
     climb_speed_m_s: float = Field(2.5, gt=0.0, description="take-off climb rate, m/s")
-    descent_current_a: float = Field(28.0, gt=0.0, description="current while descending, A")
+    descent_current_a: float = Field(27.4, gt=0.0, description="current while descending, A")
     descent_speed_m_s: float = Field(
         1.5, gt=0.0, description="landing descent rate above land_slow_below_m, m/s"
     )

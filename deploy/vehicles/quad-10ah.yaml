@@ -4,12 +4,12 @@
 name: quad-10ah
 capacity_mah: 10000.0       # BATT_CAPACITY / BAT1_CAPACITY
 reserve_frac: 0.2
-hover_current_a: 28.0
-cruise_current_a: 28.0
+hover_current_a: 28.1
+cruise_current_a: 28.3
 cruise_speed_m_s: 5.0
-climb_current_a: 28.0
+climb_current_a: 30.4
 climb_speed_m_s: 2.5
-descent_current_a: 28.0
+descent_current_a: 27.4
 descent_speed_m_s: 1.5
 land_speed_m_s: 0.5
 land_slow_below_m: 10.0
