@@ -1,7 +1,7 @@
 """The supervisor: the task stack of each mode, and collision avoidance raised to the top.
 
 Stack, highest priority first:
-1. fence constraints within their margin (keep-in polygon edges, altitude band, no-fly edges);
+1. fence constraints (velocity barriers) a command could break (keep-in polygon edges, altitude band, no-fly edges);
 2. one collision task per engaged neighbour, closest first, then the sideways "yield" task that
    breaks head-on deadlocks (see `YieldTask`);
 3. the mode's own tasks:
