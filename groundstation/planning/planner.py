@@ -134,6 +134,8 @@ class PlanResult:
     keep_in: Polygon | None = None
     warnings: list[str] = field(default_factory=list)
     """Energy warnings (a flight that does not fit the battery), one line each."""
+    sortie_legs: dict[int, list[list[Point]]] = field(default_factory=dict)
+    """Per drone, the transits its sorties add (launch point to break point and back)."""
 
 
 def _check_options(opts: PlanOptions, fp: Footprint) -> None:
@@ -390,7 +392,16 @@ def plan_local(
     )
     warnings = check_profile_for_plan(opts.vehicle, opts.cruise_speed_m_s)
     warnings += [w for e in energy.values() for w in e.warnings]
-    return PlanResult(plan, drones, fp, _totals(drones, spacing_m), no_fly_all, keep_in, warnings)
+    return PlanResult(
+        plan,
+        drones,
+        fp,
+        _totals(drones, spacing_m),
+        no_fly_all,
+        keep_in,
+        warnings,
+        {sysid: e.legs for sysid, e in energy.items() if e.legs},
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -335,3 +335,26 @@ def test_a_cruise_speed_beyond_the_profiles_is_a_warning() -> None:
     result = plan_local(box(0, 0, 200, 100), [], 1, ORIGIN, opts)
     assert any("beyond the vehicle profile's 3 m/s" in w for w in result.warnings)
     assert not plan_local(box(0, 0, 200, 100), [], 1, ORIGIN, PlanOptions()).warnings
+
+
+def test_sortie_transits_go_round_a_no_fly_zone_inside_the_keep_in() -> None:
+    """A no-fly zone between the launch point and the far part of the area: the way to and from
+    a break point goes round it, and the keep-in holds it."""
+    zone = box(150, -10, 250, 60)
+    opts = PlanOptions(
+        vehicle=_profile(capacity_mah=2000.0), fit_battery="sorties", budget_targets=0
+    )
+    result = plan_local(box(0, 0, 400, 200), [zone], 1, ORIGIN, opts, [(200.0, -30.0)])
+    drone = result.plan.drones[1]
+    assert len(drone.sorties) >= 2
+    legs = result.sortie_legs[1]
+    assert legs
+    keep_in = result.plan.keep_in_polygon().as_shapely().buffer(1e-6)
+    inner = zone.buffer(-0.01)
+    detours = 0
+    for leg in legs:
+        line = LineString(leg)
+        assert not line.intersects(inner)
+        assert keep_in.covers(line)
+        detours += LineString([leg[0], leg[-1]]).intersects(inner)
+    assert detours > 0  # the straight way would have crossed the zone
