@@ -194,7 +194,9 @@ def after_motion(v: Vehicle, now_s: float) -> list[MAVLinkMessage]:
         v.takeoff_down_m = None
     if behaviour is Behaviour.EXTERNAL and v.guided_takeoff_down_m is not None and abs(
             s.down_m - v.guided_takeoff_down_m) < TARGET_REACHED_M:
-        v.hold_target = s.position_ned_m
+        # the take-off target is held (ModeGuided::takeoff_run: complete once at the height)
+        v.hold_target = (s.north_m, s.east_m, v.guided_takeoff_down_m)
+        v.hold_braked = True
         v.guided_takeoff_down_m = None
         _log.info("GUIDED takeoff complete")
     if behaviour is Behaviour.RTL:
