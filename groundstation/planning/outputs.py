@@ -64,7 +64,8 @@ def polygon_lonlat(plane: LocalTangentPlane, poly: Polygon) -> list[list[list[fl
 
 def feature_collection(result: PlanResult, plane: LocalTangentPlane) -> dict[str, Any]:
     """Regions (Polygon) and paths (LineString, transits included), each with a `drone`
-    property, and the swarm's keep-in (Polygon, `"kind": "keep_in"`), in WGS84."""
+    property, the transits sorties add (LineString, `"kind": "sortie_transit"`) and the swarm's
+    keep-in (Polygon, `"kind": "keep_in"`), in WGS84."""
     features: list[dict[str, Any]] = []
     for d in result.drones:
         m = d.metrics
@@ -96,6 +97,18 @@ def feature_collection(result: PlanResult, plane: LocalTangentPlane) -> dict[str
                 },
             }
         )
+    for sysid, legs in sorted(result.sortie_legs.items()):
+        for leg in legs:
+            features.append(
+                {
+                    "type": "Feature",
+                    "properties": {"drone": sysid, "kind": "sortie_transit"},
+                    "geometry": {
+                        "type": "LineString",
+                        "coordinates": [_lonlat(plane, x, y) for x, y in leg],
+                    },
+                }
+            )
     if result.keep_in is not None:
         features.append(
             {

@@ -281,6 +281,15 @@ def test_sorties_split_the_patrol_into_flights_that_fit(
         assert sum(s.energy.flight_time_s - climb_land for s in sorties) >= traj.duration_s - 1.0
     rows = _energy_rows(captured.out)
     assert rows[0][0] == "1.1" and all(r[-1] == "yes" for r in rows)
+    # plan.geojson shows the added transits: back from each break point and out to it again.
+    features = json.loads((out / "plan.geojson").read_text())["features"]
+    for sysid, drone in plan.drones.items():
+        added = [
+            f
+            for f in features
+            if f["properties"].get("kind") == "sortie_transit" and f["properties"]["drone"] == sysid
+        ]
+        assert len(added) == 2 * (len(drone.sorties) - 1)
 
 
 def test_sorties_that_cannot_fit_are_an_error_and_nothing_is_written(
