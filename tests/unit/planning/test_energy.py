@@ -367,3 +367,24 @@ def test_sortie_transits_go_round_a_no_fly_zone_inside_the_keep_in() -> None:
         assert keep_in.covers(line)
         detours += LineString([leg[0], leg[-1]]).intersects(inner)
     assert detours > 0  # the straight way would have crossed the zone
+
+
+def test_the_charge_up_to_any_time_adds_up_and_grows() -> None:
+    from groundstation.planning.energy import _Along
+
+    profile = _profile(hover_current_a=20.0, cruise_current_a=30.0, turn_current_a=25.0)
+    traj = plan_local(box(0, 0, 200, 100), [], 1, ORIGIN, PlanOptions()).plan.drones[1].trajectory
+    along = _Along(profile, traj)
+    whole = knots_flight(profile, traj.knots)
+    end = traj.end_time_s
+    assert along.flight_to(end).charge_mah == pytest.approx(whole.charge_mah)
+    previous = 0.0
+    for i in range(1, 200):
+        t = end * i / 200
+        head, tail = along.between(0.0, t), along.between(t, end)
+        assert head.time_s == pytest.approx(t)
+        assert head.charge_mah + tail.charge_mah == pytest.approx(whole.charge_mah)
+        assert head.charge_mah >= previous
+        previous = head.charge_mah
+        # Current between the hover (or turn) current and the cruise current.
+        assert 20.0 * t / 3.6 - 1e-6 <= head.charge_mah <= 30.0 * t / 3.6 + 1e-6
