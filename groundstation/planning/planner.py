@@ -161,6 +161,10 @@ def _check_options(opts: PlanOptions, fp: Footprint) -> None:
         raise PlanError(f"altitude band must be >= 0 m, got {opts.altitude_band_half_m}")
     if not 0.0 <= opts.side_overlap < 1.0:
         raise PlanError(f"side overlap must be in [0, 1), got {opts.side_overlap}")
+    if opts.fit_battery not in ("warn", "sorties"):
+        raise PlanError(f"fit-battery must be 'warn' or 'sorties', got {opts.fit_battery!r}")
+    if opts.budget_targets < 0:
+        raise PlanError(f"targets budgeted must be 0 or more, got {opts.budget_targets}")
     if opts.confirmation_frames < 1:
         raise PlanError(f"confirmation frames must be at least 1, got {opts.confirmation_frames}")
     # A target must stay in view for `confirmation_frames` successive frames (PAPER-NOTES).
@@ -426,10 +430,6 @@ def _energy(
     router: Router | None,
 ) -> dict[int, _DroneEnergy]:
     """Each drone's energy estimate and, with fit_battery 'sorties', its sorties."""
-    if opts.fit_battery not in ("warn", "sorties"):
-        raise PlanError(f"fit-battery must be 'warn' or 'sorties', got {opts.fit_battery!r}")
-    if opts.budget_targets < 0:
-        raise PlanError(f"targets budgeted must be 0 or more, got {opts.budget_targets}")
     profile = opts.vehicle
     rate_rad_s = math.radians(opts.orbit_rate_deg_s)
     budget = EventBudget(
