@@ -4,6 +4,8 @@
     link: /dev/ttyAMA0,921600          # the autopilot (pymavlink connection string)
     plan: /var/lib/sar/plan            # a plan directory (plan.yaml) or file
     log_dir: /var/log/sar
+    state_dir: /var/lib/sar/state      # patrol progress across a swap (default LOG_DIR/state)
+    battery_capacity_mah: 3300         # the autopilot's BATT_CAPACITY; absent: inferred
     signing_key_file: /etc/sar/mavlink.key   # 32-byte key as 64 hex digits; absent: no signing
     scenario: null                     # simulated detector scenario (simulation only)
     wait_for_start: false              # true: wait for a MissionStart from the ground station

@@ -129,18 +129,25 @@ def drain_frac_per_s(state: EnergyState, config: EnergyConfig) -> float | None:
 
 @dataclass(frozen=True, slots=True)
 class HomeLeg:
-    """How the RETURN phase flies home: straight at the patrol height, then the autopilot lands."""
+    """How the RETURN phase flies home: straight at the patrol height, then the autopilot lands,
+    fast down to `slow_below_m`, slow below it (ArduCopter: WPNAV_SPEED_DN 1.5 m/s, LAND_SPEED
+    0.5 m/s below LAND_ALT_LOW 10 m; PX4: MPC_Z_VEL_MAX_DN 1.5 m/s, MPC_LAND_SPEED 0.7 m/s below
+    MPC_LAND_ALT1 10 m; the defaults are ArduCopter's, the slower)."""
 
     return_speed_m_s: float = 5.0  # the controller's GOTO cruise (ControllerParams)
-    land_speed_m_s: float = 0.5  # ArduCopter LAND_SPEED 50 cm/s; PX4 MPC_LAND_SPEED 0.7 m/s
+    land_speed_m_s: float = 0.5  # the final descent
     margin_frac: float = 0.25  # on the time home: acceleration, wind, the estimate's error
     reserve_frac: float = 0.2  # of a full pack, left on landing
+    descent_speed_m_s: float = 1.5  # the descent above slow_below_m
+    slow_below_m: float = 10.0
 
 
 def home_time_s(distance_m: float, descent_m: float, leg: HomeLeg) -> float:
     """Flight time home with the margin: the way along the RETURN leg, then the descent."""
+    descent_m = max(0.0, descent_m)
+    slow_m = min(descent_m, leg.slow_below_m)
     flight_s = max(0.0, distance_m) / leg.return_speed_m_s
-    flight_s += max(0.0, descent_m) / leg.land_speed_m_s
+    flight_s += (descent_m - slow_m) / leg.descent_speed_m_s + slow_m / leg.land_speed_m_s
     return flight_s * (1.0 + leg.margin_frac)
 
 

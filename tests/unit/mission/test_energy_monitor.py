@@ -101,9 +101,13 @@ def test_an_old_reading_changes_nothing() -> None:
 
 def test_need_home_is_the_reserve_plus_the_drain_over_the_way_home_with_margin() -> None:
     leg = HomeLeg(return_speed_m_s=5.0, land_speed_m_s=0.5, margin_frac=0.25, reserve_frac=0.2)
-    assert home_time_s(100.0, 20.0, leg) == pytest.approx((20.0 + 40.0) * 1.25)
+    # 100 m at 5 m/s, 10 m down at 1.5 m/s, the last 10 m at 0.5 m/s
+    flight_s = 20.0 + 10.0 / 1.5 + 20.0
+    assert home_time_s(100.0, 20.0, leg) == pytest.approx(flight_s * 1.25)
+    assert home_time_s(100.0, 4.0, leg) == pytest.approx((20.0 + 8.0) * 1.25)
     drain = CURRENT_A / 3.6 / CAPACITY_MAH
-    assert home_need_frac(drain, 100.0, 20.0, leg) == pytest.approx(0.2 + drain * 75.0)
+    assert home_need_frac(drain, 100.0, 20.0, leg) == pytest.approx(
+        0.2 + drain * flight_s * 1.25)
     assert home_need_frac(drain, 0.0, 0.0, leg) == pytest.approx(0.2)
 
 

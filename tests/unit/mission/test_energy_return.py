@@ -16,7 +16,7 @@ RESUME = MissionCommand(sender=0, t_s=0.0, kind=CommandKind.RESUME, reason="batt
 
 def need_at(x_m: float) -> float:
     """What the way home from (x, 0, ALT) to the origin needs, as the defaults compute it."""
-    return 0.2 + DRAIN * (x_m / 5.0 + ALT_M / 0.5) * 1.25
+    return 0.2 + DRAIN * (x_m / 5.0 + (ALT_M - 10.0) / 1.5 + 10.0 / 0.5) * 1.25
 
 
 def energy_return(config: MissionConfig = CONFIG) -> tuple[Runner, float]:
