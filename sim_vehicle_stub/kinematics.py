@@ -319,7 +319,7 @@ class Kinematics:
         own lag behind a changing target, 1 / (jerk / accel)), s."""
         r = self.auto_response or self.response
         if isinstance(r, ShapedResponse):
-            return r.lag_s + 1.5 * max(r.accel_xy_m_s2 / r.jerk_xy_m_s3,
+            return r.lag_s + 0.5 * max(r.accel_xy_m_s2 / r.jerk_xy_m_s3,
                                        r.accel_z_m_s2 / r.jerk_z_m_s3)
         if isinstance(r, PidResponse):
             return r.thrust_lag_s
@@ -343,11 +343,12 @@ class Kinematics:
         if r is None:
             return None
         saved_state, saved_rs = self.state, self._rs
-        if r is not self._active:
+        if r is self._active:
+            self._rs = _ResponseState(list(saved_rs.shaped_v), list(saved_rs.shaped_a),
+                                      list(saved_rs.integral), list(saved_rs.accel))
+        else:  # the hold's controller takes over from the motion
             self._rs = _ResponseState()
             self._rs.reset(self.state.velocity_ned_m_s)
-        self._rs = _ResponseState(list(saved_rs.shaped_v), list(saved_rs.shaped_a),
-                                  list(saved_rs.integral), list(saved_rs.accel))
         offset = [0.0, 0.0, 0.0]
         try:
             for _ in range(round(max_s / dt_s)):
