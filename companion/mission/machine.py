@@ -228,7 +228,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         and state.phase is not Phase.LAND
     ):
         tick.request(VehicleRequest.LAND)
-        state = replace(state, swap_after_landing=not state.patrol_done)
+        state = replace(state, swap_after_landing=_swap_next(state, config))
         return _enter(state, Phase.LAND, tick, f"critical battery {battery:.0%}")
     if state.phase in (Phase.RETURN, Phase.LAND):
         return state
@@ -236,7 +236,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         return _go_home(state, tick, "operator return")
     low_energy = _low_energy(state, tick)
     if low_energy is not None:
-        state = replace(state, swap_after_landing=not state.patrol_done)
+        state = replace(state, swap_after_landing=_swap_next(state, config))
         return _go_home(state, tick, low_energy)
     own = inputs.own
     if config.keep_in is not None and own is not None:
@@ -277,6 +277,11 @@ def _low_energy(state: MissionState, tick: _Tick) -> str | None:
         return None
     return (f"low energy: {100 * battery:.0f} % left, {100 * need:.0f} % needed to get home "
             f"with the {100 * config.reserve_frac:.0f} % reserve")
+
+
+def _swap_next(state: MissionState, config: MissionConfig) -> bool:
+    """An energy landing waits for a swap: unless the patrol is done or the config says not."""
+    return config.await_swap and not state.patrol_done
 
 
 def _grounded(state: MissionState) -> Phase:

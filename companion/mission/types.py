@@ -77,6 +77,7 @@ class MissionConfig:
     land_speed_m_s: float = 0.5  # the autopilot's final descent (ArduCopter LAND_SPEED)
     energy_margin_frac: float = 0.25  # on the time home
     resume_battery_frac: float = 0.9  # after a swap: fresh enough on the ground to resume
+    await_swap: bool = True  # an energy landing waits for a swap (False: landed, as before)
     keep_in: PolygonArea | None = None
     keep_in_margin_m: float = 0.0  # breach when further than this outside keep_in
     link_resume_s: float = 30.0  # link back within this: resume; later: return

@@ -152,3 +152,9 @@ def test_a_restarted_companion_waits_then_resumes_from_the_tau_on_disk() -> None
     (x, y, _, _), _ = PATROL.sample(23.5)
     assert out.objective is not None and out.objective.reference is not None
     assert (out.objective.reference.x_m, out.objective.reference.y_m) == pytest.approx((x, y))
+
+
+def test_without_await_swap_an_energy_landing_ends_the_mission() -> None:
+    runner, _ = energy_return(MissionConfig(drone_id=1, await_swap=False))
+    land_home(runner)
+    assert runner.phase is Phase.LANDED
