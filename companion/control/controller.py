@@ -36,8 +36,8 @@ class ControllerState:
 
     engaged_ids: frozenset[int] = frozenset()
     fault_count: int = 0
-    last_reference: tuple[float, float, float, float] | None = None
-    """TRACK: (t_s, vx, vy, vz) of the last tick's reference, for its acceleration."""
+    track: TrackMemory | None = None
+    """TRACK: the last reference and the error integral (corner anticipation, lag)."""
 
 
 def _own_finite(snap: Snapshot) -> bool:
@@ -69,20 +69,66 @@ MAX_ACCEL_GAP_S = 0.5
 """A reference older than this gives no acceleration (a stalled tick, a new TRACK leg)."""
 
 
-def _reference_accel(
-    snap: Snapshot, last: tuple[float, float, float, float] | None
-) -> tuple[tuple[float, float, float], tuple[float, float, float, float] | None]:
-    """The TRACK reference's acceleration from its change since the last tick, and what to keep."""
+@dataclass(frozen=True, slots=True)
+class TrackMemory:
+    """TRACK: the last tick's time and reference velocity, since when that velocity has been
+    steady, and the adapted feed-forward gain."""
+
+    t_s: float
+    vx_m_s: float
+    vy_m_s: float
+    vz_m_s: float
+    steady_since_s: float
+    extra_gain: float = 0.0  # c: the feed-forward is (1 + c) w_dot horizontally
+
+
+ADAPT_MIN_SPEED_M_S = 1.0
+"""The feed-forward gain adapts only while the reference moves at least this fast ..."""
+ADAPT_DWELL_S = 3.0
+"""... at a steady velocity for this long (after a lane end, its transient has died out)."""
+STEADY_ACCEL_M_S2 = 0.05
+
+
+def _track_feedforward(
+    snap: Snapshot, params: ControllerParams, last: TrackMemory | None
+) -> tuple[tuple[float, float, float], TrackMemory | None]:
+    """What TRACK adds to w_dot, and what to keep (nothing outside TRACK or after a gap):
+    lead x w_ddot, w_ddot the reference's velocity change since the last tick, its norm capped
+    at `track_lead_max_accel_m_s2` (corner anticipation); + c x w_dot horizontally, c adapted
+    by dc/dt = rate x (the along-track error, m) while the reference has moved steadily for
+    ADAPT_DWELL_S (a vehicle whose velocity settles below the command, PX4's PID against drag,
+    lags along every lane otherwise); c within [0, track_gain_max]."""
     ref = snap.objective.reference
     if snap.objective.mode is not ControlMode.TRACK or ref is None:
         return (0.0, 0.0, 0.0), None
-    now = (snap.t_s, ref.vx_m_s, ref.vy_m_s, ref.vz_m_s)
-    if not all(math.isfinite(v) for v in now):
+    if not all(math.isfinite(v) for v in (snap.t_s, ref.vx_m_s, ref.vy_m_s, ref.vz_m_s)):
         return (0.0, 0.0, 0.0), None
-    if last is None or not 0.0 < snap.t_s - last[0] <= MAX_ACCEL_GAP_S:
-        return (0.0, 0.0, 0.0), now
-    dt = snap.t_s - last[0]
-    return ((now[1] - last[1]) / dt, (now[2] - last[2]) / dt, (now[3] - last[3]) / dt), now
+    if last is None or not 0.0 < snap.t_s - last.t_s <= MAX_ACCEL_GAP_S:
+        extra = 0.0 if last is None else last.extra_gain
+        memory = TrackMemory(snap.t_s, ref.vx_m_s, ref.vy_m_s, ref.vz_m_s, snap.t_s, extra)
+        return (0.0, 0.0, 0.0), memory
+    dt = snap.t_s - last.t_s
+    ax = (ref.vx_m_s - last.vx_m_s) / dt
+    ay = (ref.vy_m_s - last.vy_m_s) / dt
+    az = (ref.vz_m_s - last.vz_m_s) / dt
+    accel = math.sqrt(ax * ax + ay * ay + az * az)
+    steady_since = last.steady_since_s if accel <= STEADY_ACCEL_M_S2 else snap.t_s
+    if accel > params.track_lead_max_accel_m_s2:
+        scale = params.track_lead_max_accel_m_s2 / accel
+        ax, ay, az = ax * scale, ay * scale, az * scale
+    c = last.extra_gain
+    speed = math.hypot(ref.vx_m_s, ref.vy_m_s)
+    if speed >= ADAPT_MIN_SPEED_M_S and snap.t_s - steady_since >= ADAPT_DWELL_S:
+        along_m = (ref.x_m - snap.own.x_m) * ref.vx_m_s + (ref.y_m - snap.own.y_m) * ref.vy_m_s
+        c += params.track_gain_rate_1_m_s * along_m / speed * dt
+        c = min(params.track_gain_max, max(0.0, c))
+    memory = TrackMemory(snap.t_s, ref.vx_m_s, ref.vy_m_s, ref.vz_m_s, steady_since, c)
+    lead = params.track_lead_s
+    return (
+        lead * ax + c * ref.vx_m_s,
+        lead * ay + c * ref.vy_m_s,
+        lead * az,
+    ), memory
 
 
 def _command(terms: list[TaskTerm], params: ControllerParams, snap: Snapshot) -> Vec4:
@@ -116,8 +162,8 @@ def control_step(
     try:
         if not _own_finite(snap):
             return _fault(snap, state, "non-finite input: own state or time")
-        accel, last_reference = _reference_accel(snap, state.last_reference)
-        stack = build_stack(snap, params, state.engaged_ids, accel)
+        feedforward, track = _track_feedforward(snap, params, state.track)
+        stack = build_stack(snap, params, state.engaged_ids, feedforward)
         own = snap.own
         p = (own.x_m, own.y_m, own.z_m, own.yaw_rad)
         terms = [task.term(p) for task in stack.tasks]
@@ -148,7 +194,7 @@ def control_step(
         fault_count=state.fault_count,
     )
     output = ControlOutput(command, stack.gimbal_pitch_rad, diagnostics)
-    return output, ControllerState(stack.engaged_ids, state.fault_count, last_reference)
+    return output, ControllerState(stack.engaged_ids, state.fault_count, track)
 
 
 class Controller:

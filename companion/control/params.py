@@ -18,7 +18,7 @@ class Composition(enum.Enum):
     """The paper's eq. (7): product of each higher task's own projector. Strict only for 2 tasks."""
 
 
-NON_NEGATIVE = frozenset({"track_lead_s"})
+NON_NEGATIVE = frozenset({"track_lead_s", "track_gain_rate_1_m_s"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,9 +34,16 @@ class ControllerParams:
     """TRACK without a yaw reference faces along w_dot only above this speed."""
     goto_cruise_speed_m_s: float = 5.0
     """GOTO speed when the objective gives none."""
-    track_lead_s: float = 0.3
+    track_lead_s: float = 1.0
     """Corner anticipation (TRACK): the feed-forward is w_dot + lead x w_ddot, w_ddot the change
     of the reference's velocity since the last tick; about the vehicle's velocity lag."""
+    track_lead_max_accel_m_s2: float = 2.5
+    """Cap on the reference acceleration the lead uses (a reference whose velocity jumps)."""
+    track_gain_rate_1_m_s: float = 0.05
+    """TRACK: adaptation rate of the extra feed-forward gain c ((1 + c) w_dot): dc/dt = rate x
+    the along-track error (m) while the reference moves; 0 = off (see docs/controller.md)."""
+    track_gain_max: float = 0.6
+    """Upper bound of c (the vehicle reaching at most 1/(1 + c) of the commanded speed)."""
 
     # collision avoidance
     sigma_ca_m: float = 10.0

@@ -1,7 +1,8 @@
 """The supervisor: the task stack of each mode, and collision avoidance raised to the top.
 
 Stack, highest priority first:
-1. fence constraints (velocity barriers) a command could break (keep-in polygon edges, altitude band, no-fly edges);
+1. fence constraints (velocity barriers) a command could break (keep-in polygon edges,
+   altitude band, no-fly edges);
 2. one collision task per engaged neighbour, closest first, then the sideways "yield" task that
    breaks head-on deadlocks (see `YieldTask`);
 3. the mode's own tasks:
@@ -87,10 +88,10 @@ def build_stack(
     snap: Snapshot,
     params: ControllerParams,
     engaged: frozenset[int],
-    reference_accel: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    track_feedforward: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> Stack:
     """The task stack for this snapshot; `engaged` = neighbours in the stack at the last tick,
-    `reference_accel` the TRACK reference's acceleration (corner anticipation).
+    `track_feedforward` what TRACK adds to w_dot (the controller's corner lead and integral).
 
     Raises NonFiniteInput if any number it reads is NaN or infinite.
     """
@@ -225,9 +226,9 @@ def build_stack(
             w_dot = (ref.vx_m_s, ref.vy_m_s, ref.vz_m_s)
             if mode is ControlMode.TRACK:
                 w_dot = (
-                    w_dot[0] + params.track_lead_s * reference_accel[0],
-                    w_dot[1] + params.track_lead_s * reference_accel[1],
-                    w_dot[2] + params.track_lead_s * reference_accel[2],
+                    w_dot[0] + track_feedforward[0],
+                    w_dot[1] + track_feedforward[1],
+                    w_dot[2] + track_feedforward[2],
                 )
             tasks.append(PositionTask(w, w_dot, params.k_position_1_s))
             if mode is ControlMode.ORBIT:

@@ -150,9 +150,11 @@ def test_corners_are_anticipated(tau_s: float) -> None:
     assert max(led) < 0.3
 
 
-def test_the_lead_needs_consecutive_ticks() -> None:
-    """A reference seen after a long gap (a stalled tick, a new leg) gives no acceleration."""
-    ctl = Controller()
+def test_the_lead_needs_consecutive_ticks_and_is_capped() -> None:
+    """A reference seen after a long gap (a stalled tick, a new leg) gives no acceleration; a
+    velocity jump is taken as at most `track_lead_max_accel_m_s2`."""
+    params = ControllerParams(track_lead_s=0.3, track_gain_rate_1_m_s=0.0)
+    ctl = Controller(params)
     own = OwnState(0.0, 0.0, 20.0, 0.0)
 
     def vx(t_s: float, ref_vx: float) -> float:
@@ -161,5 +163,35 @@ def test_the_lead_needs_consecutive_ticks() -> None:
         return ctl.step(snap).command.vx_m_s
 
     assert vx(0.0, 0.0) == 0.0
-    assert vx(0.05, 1.0) == pytest.approx(1.0 + 0.3 * 1.0 / 0.05)  # w_dot + lead w_ddot
+    assert vx(0.05, 0.1) == pytest.approx(0.1 + 0.3 * 0.1 / 0.05)  # w_dot + lead w_ddot
     assert vx(5.0, 2.0) == pytest.approx(2.0)  # 4.95 s later: no acceleration from that
+    assert vx(5.05, 4.0) == pytest.approx(4.0 + 0.3 * params.track_lead_max_accel_m_s2)
+
+
+class DeficitVehicle(LaggingVehicle):
+    """Settles at `ratio` of the commanded velocity (PX4's velocity PID against drag, before
+    its integrator catches up, in the simplest form)."""
+
+    ratio = 0.8
+
+    def step(self, ux: float, uy: float) -> None:
+        super().step(self.ratio * ux, self.ratio * uy)
+
+
+def _lane_lag_m(rate_1_m_s: float) -> float:
+    ctl = Controller(ControllerParams(track_gain_rate_1_m_s=rate_1_m_s))
+    vehicle = DeficitVehicle(0.0, 0.0)
+    vehicle.vx = 4.0
+    for i in range(int(60.0 / DT_S)):
+        t = i * DT_S
+        ref = Reference(5.0 * t, 0.0, 20.0, 5.0, 0.0, 0.0)
+        u = ctl.step(Snapshot(t, 1, vehicle.own(), Objective.track(ref), (), None, LIMITS))
+        vehicle.step(u.command.vx_m_s, u.command.vy_m_s)
+    return 5.0 * 60.0 - vehicle.x  # the reference at the time the vehicle has reached
+
+
+def test_a_vehicle_short_of_its_command_is_caught_up_along_the_lane() -> None:
+    """Without adaptation a vehicle reaching 0.8 of the command lags k^-1 x 0.25 x 5 m/s =
+    1.25 m along a straight lane; the adapted feed-forward gain (c -> 0.25) removes it."""
+    assert _lane_lag_m(0.0) == pytest.approx(1.25, abs=0.05)
+    assert abs(_lane_lag_m(ControllerParams().track_gain_rate_1_m_s)) < 0.1
