@@ -126,3 +126,26 @@ def test_no_progress_before_the_patrol_has_begun(plan: Plan) -> None:
     t = ticker(plan)
     step(t, on_pad(plan), 0.0)
     assert t.mission.phase is Phase.TAKEOFF and t.progress() is None
+
+
+def test_the_agent_restores_this_flights_progress_from_its_state_dir(
+    plan: Plan, tmp_path: Path
+) -> None:
+    from companion.agent import Agent
+
+    config = AgentConfig(sysid=1, link="udpin:127.0.0.1:14540", log_dir=tmp_path / "logs")
+    write_progress(progress_path(tmp_path / "logs" / "state", 1), progress(plan, tau_s=30.0))
+    agent = Agent(config, plan)
+    try:
+        assert agent.ticker.mission.phase is Phase.AWAIT_SWAP
+        assert agent.ticker.mission.patrol_clock is not None
+        assert agent.ticker.mission.patrol_clock.tau_paused_s == 30.0
+    finally:
+        agent.log.close()
+    elsewhere = AgentConfig(sysid=1, link="udpin:127.0.0.1:14540", log_dir=tmp_path / "logs",
+                            state_dir=tmp_path / "empty")
+    fresh = Agent(elsewhere, plan)
+    try:
+        assert fresh.ticker.mission.phase is Phase.WAIT
+    finally:
+        fresh.log.close()
