@@ -29,9 +29,10 @@ Definitions (mission ENU, horizontal unless said otherwise, mission time in s):
   a companion tick's time and the plan's reference w(tau) at the tick's patrol time tau, at
   each tick in `patrol` with a TRACK objective; median, 95th percentile and max. A stretch of
   TRACK ticks (after the take-off, after a rejoin from Phase 2 or 3) counts from
-  `PATROL_SETTLE_S` after its start and once the error has come within `CAUGHT_M` (the
-  mission's rejoin tolerance): the catching-up before is a *rejoin transient*, reported
-  apart as its largest error (`rejoin_max_error_m`). (Heights: `runlogs.patrol_heights`.)
+  `PATROL_SETTLE_S` after its start and from when the error has come within `CAUGHT_M` (the
+  mission's rejoin tolerance) to stay there for `CAUGHT_HOLD_S`: the catching-up before,
+  overshoot included, is a *rejoin transient*, reported apart as its largest error
+  (`rejoin_max_error_m`). (Heights: `runlogs.patrol_heights`.)
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ SMOOTH_WINDOW_S = 6.0
 MIN_SPEED_M_S = 0.5
 MIN_TURN_RADIUS_M = 30.0
 CAUGHT_M = 2.0
+CAUGHT_HOLD_S = 3.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,15 +242,26 @@ def patrol_tracking_errors_m(logs: RunLogs, sysid: int) -> tuple[np.ndarray, flo
     tracked: list[float] = []
     transient_max = 0.0
     for stretch in stretches:
-        start = stretch[0][0]
-        caught = False
-        for t, error in stretch:
-            caught = caught or (t >= start + PATROL_SETTLE_S and error <= CAUGHT_M)
-            if caught:
-                tracked.append(error)
-            else:
-                transient_max = max(transient_max, error)
+        caught_at = _caught_index(stretch)
+        tracked.extend(error for _, error in stretch[caught_at:])
+        transient_max = max([transient_max, *(error for _, error in stretch[:caught_at])])
     return np.array(tracked), transient_max
+
+
+def _caught_index(stretch: list[tuple[float, float]]) -> int:
+    """The first sample, at least PATROL_SETTLE_S into the stretch, from which the error stays
+    within CAUGHT_M for CAUGHT_HOLD_S (len(stretch) if never)."""
+    start_s = stretch[0][0]
+    window: int | None = None
+    for i, (t, error) in enumerate(stretch):
+        if t < start_s + PATROL_SETTLE_S or error > CAUGHT_M:
+            window = None
+            continue
+        if window is None:
+            window = i
+        if t - stretch[window][0] >= CAUGHT_HOLD_S:
+            return window
+    return len(stretch) if window is None else window
 
 
 def _stats(values: np.ndarray) -> dict[str, float] | None:

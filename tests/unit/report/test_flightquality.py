@@ -74,9 +74,11 @@ def _truth(plane: LocalTangentPlane, sysid: int, t_s: float, x_m: float, y_m: fl
 
 
 DETOUR = ((300.0, 50.0), (200.0, 110.0), (100.0, 50.0))  # 10 m north of the area at its top
+# (the recruit flies it at SPEED_M_S from RECRUITED_S and reaches the end before FORMED_S)
 SPEED_M_S = 5.0
-RECRUITED_S, CONFIRMED_S, FORMED_S, END_S = 10.0, 9.0, 60.0, 70.0
-OFFSET_M = 0.5  # drone 1 patrols this far north of its reference
+RECRUITED_S, CONFIRMED_S, FORMED_S, END_S = 21.0, 20.0, 80.0, 90.0
+OFFSET_M = 0.5  # drone 1 patrols this far north of its reference ...
+CATCH_UP_S, CATCH_UP_M = 8.0, 6.0  # ... after catching up from this far behind it
 
 
 def _recruit_xy(t_s: float) -> tuple[float, float]:
@@ -106,7 +108,7 @@ def make_run(tmp_path: Path) -> Path:
             wall = WALL0_S + t_s
             if sysid == 1:
                 (x, y, _, _), _ = trajectory.sample(t_s)
-                y += OFFSET_M
+                y += OFFSET_M if t_s >= CATCH_UP_S else CATCH_UP_M
                 phase = "patrol" if t_s < CONFIRMED_S else "identify"
                 mode = "TRACK" if phase == "patrol" else "RING"
             else:
@@ -159,11 +161,13 @@ def test_phase3_and_the_patrol_tracking_error_in_the_summary(tmp_path: Path) -> 
     errors = section["patrol_tracking_error_m"]
     assert errors["1"]["median"] == pytest.approx(OFFSET_M, abs=0.01)
     assert errors["1"]["p95"] == pytest.approx(OFFSET_M, abs=0.01)
+    assert errors["1"]["max"] == pytest.approx(OFFSET_M, abs=0.01)  # the catch-up is apart:
+    assert section["rejoin_max_error_m"]["1"] == pytest.approx(CATCH_UP_M, abs=0.01)
     summary = summarize(logs)
     assert summary["flight_quality"] == section
     assert "flight_quality" not in summary["checks"]
     text = summary_text(summary)
-    assert "Phase 3 51.0 s" in text and "approach of drone 2" in text
+    assert "Phase 3 60.0 s" in text and "approach of drone 2" in text
 
 
 def test_numpy_and_shapely_agree_on_the_outside_distance() -> None:
