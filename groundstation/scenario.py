@@ -8,8 +8,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from groundstation.planning.energy import DEFAULT_PROFILE
 from swarmcore.errors import ConfigError
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
+from swarmcore.plan import VehicleProfile
 
 PAPER_ORIGIN = GeoPoint(42.6285498, 13.2863428, 0.0)
 PAPER_GROUND_ALT_M = 950.0
@@ -20,11 +22,14 @@ DEFAULT_LAUNCH_DISTANCE_M = 15.0
 VEHICLE_PARAMS: dict[str, dict[str, float]] = {
     # What deploy/px4-params.txt and deploy/ardupilot-params.parm set on a real drone, for the
     # stub vehicles to fly with the same failsafe choices (tests/unit/test_deploy_files.py).
-    # The pack: 10000 mAh until the plan's vehicle profile sets it (the default quad's 3300 mAh
-    # lasts about 7 minutes; the simulated paper mission flies about 10).
-    "px4": {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5, "BAT1_CAPACITY": 10000.0},
-    "ardupilot": {"GUID_TIMEOUT": 3, "BATT_CAPACITY": 10000.0},
+    # The pack comes from the vehicle profile (SimulationSpec.vehicle: --battery-mah).
+    "px4": {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5},
+    "ardupilot": {"GUID_TIMEOUT": 3},
 }
+SIM_VEHICLE = DEFAULT_PROFILE.model_copy(update={"name": "quad-10ah", "capacity_mah": 10000.0})
+"""The simulated drones: the stub's default quad (ArduCopter SITL's, whose 3300 mAh pack lasts
+about 7 minutes) with a 10 Ah pack (`deploy/vehicles/quad-10ah.yaml`): the paper's mission with a
+target found does not fit the 3300 mAh pack (`groundstation plan` says so), it fits this one."""
 PAPER_TARGET_M = (26.4166, 72.2725)
 REGION_W_M, REGION_H_M = 200.0, 100.0
 
@@ -85,6 +90,7 @@ class SimulationSpec:
     ground_alt_m: float | None = PAPER_GROUND_ALT_M  # the plan's ground (None: the planner's)
     launch_distance_m: float = DEFAULT_LAUNCH_DISTANCE_M  # paper layout: launch points south
     home_alt_offsets_m: list[float] = field(default_factory=list)  # per drone, above the ground
+    vehicle: VehicleProfile = SIM_VEHICLE  # the plan's energy figures and the stubs' pack
     extra_companion_args: list[str] = field(default_factory=list)
 
 

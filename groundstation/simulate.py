@@ -36,12 +36,14 @@ import yaml
 
 from groundstation.distribute import distribute
 from groundstation.outdirs import RUN_MARKER, mark, may_replace
+from groundstation.planning.energy import load_profile
 from groundstation.processes import ProcessGroup, free_ports
 from groundstation.scenario import (
     DEFAULT_LAUNCH_DISTANCE_M,
     PAPER_GROUND_ALT_M,
     PAPER_ORIGIN,
     PAPER_TARGET_M,
+    SIM_VEHICLE,
     STALL_WALL_S,
     VEHICLE_PARAMS,
     Fault,
@@ -99,6 +101,8 @@ class Simulation:
             "false_positive_rate": spec.false_positive_rate,
         }
         (out / "scenario.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+        profile = out / "vehicle.yaml"
+        profile.write_text(yaml.safe_dump(spec.vehicle.model_dump(mode="json"), sort_keys=False))
         plan_dir = out / "plan"
         argv = _python_m(
             "groundstation.cli",
@@ -113,6 +117,8 @@ class Simulation:
             spec.name,
             "--recruit-distance",
             str(spec.recruit_distance_m),
+            "--vehicle-profile",
+            str(profile),
             "--quiet",
             *origin_args,
             *([] if spec.ground_alt_m is None else ["--ground-alt-m", str(spec.ground_alt_m)]),
@@ -122,6 +128,9 @@ class Simulation:
         result = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=False)
         if result.returncode != 0:
             raise ConfigError(f"planning failed: {result.stderr.strip().splitlines()[-1:]}")
+        for line in result.stderr.splitlines():
+            if "warning:" in line:  # e.g. a flight that does not fit the battery
+                print(line, file=sys.stderr)
         return plan_dir
 
     def _autopilot(self, sysid: int) -> str:
@@ -133,6 +142,16 @@ class Simulation:
     def run(self) -> dict[str, Any]:
         plan_dir = self.prepare()
         plan = load_plan(plan_dir / "plan.yaml")
+        for sysid in sorted(plan.drones):
+            energy = plan.drone(sysid).energy
+            if energy is not None:
+                print(
+                    f"simulate: drone {sysid} planned {energy.flight_time_s / 60:.1f} min "
+                    f"(+{energy.event_time_s / 60:.1f} for a target), "
+                    f"{energy.battery_share:.0%} of {self.spec.vehicle.capacity_mah:g} mAh"
+                    f"{'' if energy.fits else ': does NOT fit with the reserve'}",
+                    flush=True,
+                )
         plane = LocalTangentPlane(plan.origin.to_geopoint())
         sysids = sorted(plan.drones)
         mav_ports = free_ports(len(sysids), socket.SOCK_DGRAM)
@@ -170,6 +189,8 @@ class Simulation:
                         str(spec.speedup),
                         "--truth-log",
                         str(self.logs / f"truth{sysid}.jsonl"),
+                        "--battery-mah",
+                        f"{spec.vehicle.capacity_mah:g}",
                         *[
                             arg
                             for name, value in VEHICLE_PARAMS[autopilot].items()
@@ -399,6 +420,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--home-alt-offsets",
         help="'DZ,DZ,...': each drone's home this many metres above the plan's ground (cycled)",
     )
+    p.add_argument(
+        "--vehicle-profile",
+        type=Path,
+        help=f"the drones' energy profile, YAML (deploy/vehicles/; default: {SIM_VEHICLE.name}, "
+        f"{SIM_VEHICLE.capacity_mah:g} mAh): the plan's energy estimates and the stubs' pack",
+    )
     p.add_argument("--autopilot", choices=("px4", "ardupilot", "mixed"), default="px4")
     p.add_argument(
         "--speedup",
@@ -446,6 +473,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--speedup {args.speedup}: 0.1 to 100")
     if not 0.0 <= args.launch_distance <= 5000.0:
         raise ConfigError(f"--launch-distance {args.launch_distance}: 0 to 5000 m")
+    vehicle = SIM_VEHICLE if args.vehicle_profile is None else load_profile(args.vehicle_profile)
     out: Path = args.out
     prepare_run_dir(out, args.force)
     spec = SimulationSpec(
@@ -465,6 +493,7 @@ def run(args: argparse.Namespace) -> int:
             PAPER_GROUND_ALT_M),
         launch_distance_m=args.launch_distance,
         home_alt_offsets_m=numbers(args.home_alt_offsets),
+        vehicle=vehicle,
     )
     print(
         f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "

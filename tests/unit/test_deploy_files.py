@@ -55,3 +55,10 @@ def test_the_simulation_flies_the_failsafe_choices_deploy_sets(autopilot: str, n
     deployed = _params(DEPLOY / name)
     for param, value in VEHICLE_PARAMS[autopilot].items():
         assert deployed[param] == value, f"{param}: simulate {value}, {name} {deployed[param]}"
+
+
+def test_the_simulated_drones_are_the_10_ah_profile_deploy_ships() -> None:
+    from groundstation.planning.energy import load_profile
+    from groundstation.scenario import SIM_VEHICLE
+
+    assert load_profile(DEPLOY / "vehicles" / "quad-10ah.yaml") == SIM_VEHICLE
