@@ -18,6 +18,7 @@ count it.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -125,6 +126,10 @@ class Ticker:
         self.entry = plan.drone(config.sysid)  # PlanError if this drone has no entry
         # The configuration's mission overrides are checked now, before any vehicle is reached.
         self.mission_config: MissionConfig = mission_config(config, plan, plan_keep_in(plan))
+        if self.entry.patrol_window_s is not None and self.mission_config.coverage_end_s is None:
+            self.mission_config = dataclasses.replace(
+                self.mission_config, coverage_end_s=self.entry.patrol_window_s[1]
+            )
         self.controller = Controller(ControllerParams(sigma_ca_m=plan.parameters.sigma_ca_m))
         self.detector: Detector = detector or NoDetector()
         self.ownership_config = OwnershipConfig(

@@ -228,7 +228,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         and state.phase is not Phase.LAND
     ):
         tick.request(VehicleRequest.LAND)
-        state = replace(state, swap_after_landing=_swap_next(state, config))
+        state = replace(state, swap_after_landing=_swap_next(state, tick))
         return _enter(state, Phase.LAND, tick, f"critical battery {battery:.0%}")
     if state.phase in (Phase.RETURN, Phase.LAND):
         return state
@@ -236,7 +236,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         return _go_home(state, tick, "operator return")
     low_energy = _low_energy(state, tick)
     if low_energy is not None:
-        state = replace(state, swap_after_landing=_swap_next(state, config))
+        state = replace(state, swap_after_landing=_swap_next(state, tick))
         return _go_home(state, tick, low_energy)
     own = inputs.own
     if config.keep_in is not None and own is not None:
@@ -279,9 +279,15 @@ def _low_energy(state: MissionState, tick: _Tick) -> str | None:
             f"with the {100 * config.reserve_frac:.0f} % reserve")
 
 
-def _swap_next(state: MissionState, config: MissionConfig) -> bool:
-    """An energy landing waits for a swap: unless the patrol is done or the config says not."""
-    return config.await_swap and not state.patrol_done
+def _swap_next(state: MissionState, tick: _Tick) -> bool:
+    """An energy landing waits for a swap: unless the config says not, or the patrol is done
+    (its end reached, or only the transit home after the coverage part is left)."""
+    config, clock = tick.config, state.patrol_clock
+    if not config.await_swap or state.patrol_done:
+        return False
+    if config.coverage_end_s is not None and clock is not None:
+        return clock.tau_s(tick.t_s) < config.coverage_end_s
+    return True
 
 
 def _grounded(state: MissionState) -> Phase:

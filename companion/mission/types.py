@@ -78,6 +78,8 @@ class MissionConfig:
     energy_margin_frac: float = 0.25  # on the time home
     resume_battery_frac: float = 0.9  # after a swap: fresh enough on the ground to resume
     await_swap: bool = True  # an energy landing waits for a swap (False: landed, as before)
+    coverage_end_s: float | None = None  # tau where the coverage part ends (the plan's
+    # patrol_window_s): an energy return after it has only the transit home left, no swap
     keep_in: PolygonArea | None = None
     keep_in_margin_m: float = 0.0  # breach when further than this outside keep_in
     link_resume_s: float = 30.0  # link back within this: resume; later: return

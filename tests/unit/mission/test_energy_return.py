@@ -158,3 +158,10 @@ def test_without_await_swap_an_energy_landing_ends_the_mission() -> None:
     runner, _ = energy_return(MissionConfig(drone_id=1, await_swap=False))
     land_home(runner)
     assert runner.phase is Phase.LANDED
+
+
+def test_an_energy_return_after_the_coverage_part_needs_no_swap() -> None:
+    runner, tau_s = energy_return(MissionConfig(drone_id=1, coverage_end_s=8.0))
+    assert tau_s > 8.0  # only the transit home was left
+    land_home(runner)
+    assert runner.phase is Phase.LANDED
