@@ -92,3 +92,21 @@ def test_the_barrier_is_off_while_the_command_respects_it() -> None:
     out = ctl.step(snap)
     assert all(t.activation == 0.0 for t in out.diagnostics.tasks if t.name.startswith("keep"))
     assert math.isclose(out.command.vx_m_s, 5.0, abs_tol=1e-9)
+
+
+def test_back_and_forth_across_the_activation_gives_the_same_command() -> None:
+    """The state moving back and forth across the band where the barrier takes over: the
+    command is a function of the state alone (no memory, so no hysteresis loop to chatter
+    around), continuous at every crossing."""
+    ctl = Controller()
+    band_m = [96.0 + 0.01 * i for i in range(300)]  # through d_stop + r_min = -u0 (about 97.5 m)
+    sweep = band_m + band_m[::-1] + band_m
+
+    def vy(y_m: float) -> float:
+        own = OwnState(0.0, y_m, 20.0, 0.0)
+        return _step(ctl, own, Reference(0.0, y_m, 20.0, 3.0, 4.0, 0.0))[1]
+
+    commands = [vy(y) for y in sweep]
+    n = len(band_m)
+    assert commands[:n] == commands[n: 2 * n][::-1] == commands[2 * n:]
+    assert max(abs(b - a) for a, b in itertools.pairwise(commands)) < 3.0 * 0.01
