@@ -99,7 +99,8 @@ def test_back_and_forth_across_the_activation_gives_the_same_command() -> None:
     command is a function of the state alone (no memory, so no hysteresis loop to chatter
     around), continuous at every crossing."""
     ctl = Controller()
-    band_m = [96.0 + 0.01 * i for i in range(300)]  # through d_stop + r_min = -u0 (about 97.5 m)
+    # the barrier blends in where r_min - J u_0 = 4 - (97.5 - y) goes from 0 to the 0.5 m/s band
+    band_m = [92.5 + 0.01 * i for i in range(300)]  # y = 93.5 to 94 m inside
     sweep = band_m + band_m[::-1] + band_m
 
     def vy(y_m: float) -> float:
