@@ -113,3 +113,23 @@ def test_the_response_parameters_change_it():
     _, fast_samples = stream(fast, t_fast, 2.0, (2.0, 0.0, 0.0))
     _, slow_samples = stream(slow, t_slow, 2.0, (2.0, 0.0, 0.0))
     assert at(slow_samples, 1.0)[2] < at(fast_samples, 1.0)[2] - 0.3
+
+
+@pytest.mark.parametrize(("autopilot", "measured"), [
+    # re-measured on this project's SITL builds (docs/stub.md, "Velocity response")
+    ("ardupilot", {1.0: 1.66, 2.0: 4.10, 3.0: 4.83, 5.0: 5.11}),  # ArduCopter 4.6.2
+    ("px4", {1.0: 3.07, 2.0: 3.73, 3.0: 3.92, 5.0: 4.17, 10.0: 4.60}),  # PX4 main SIH
+])
+def test_a_5_m_s_step_as_measured_on_the_sitl_builds(autopilot, measured):
+    c, t = airborne_ardupilot() if autopilot == "ardupilot" else airborne_px4()
+    _, samples = stream(c, t, 10.0, (5.0, 0.0, 0.0))
+    for time_s, speed_m_s in measured.items():
+        assert at(samples, time_s)[2] == pytest.approx(speed_m_s, rel=TOLERANCE), time_s
+
+
+def test_px4_2_m_s_step_distance_as_measured_on_the_sitl_build():
+    """PX4 main SIH, re-measured here: 15.5 m in 10 s (1.29 m/s at 1 s, 1.66 m/s at 5 s)."""
+    c, t = airborne_px4()
+    north0 = c.vehicle.state.north_m
+    stream(c, t, 10.0, (2.0, 0.0, 0.0))
+    assert c.vehicle.state.north_m - north0 == pytest.approx(15.5, rel=TOLERANCE)
