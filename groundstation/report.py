@@ -29,6 +29,7 @@ from groundstation.runlogs import (
     HEIGHT_TOLERANCE_M,
     RunLogs,
     coverage,
+    energy_use,
     final_states,
     min_over,
     pair_distances,
@@ -112,6 +113,7 @@ def summarize(logs: RunLogs, run_info: dict[str, Any] | None = None) -> dict[str
         "speedup": logs.speedup,
         "final_states": finals,
         "flight_quality": flight_quality(logs),  # informative figures, not part of the checks
+        "energy": energy_use(logs),  # planned beside flown; informative
         "faults": info.get("faults", []),
         "checks": {
             "all_targets_identified": true_names <= matched,
@@ -163,6 +165,16 @@ def summary_text(summary: dict[str, Any]) -> str:
     )
     if "flight_quality" in summary:
         lines.extend(flight_quality_lines(summary["flight_quality"]))
+    for sysid, e in summary.get("energy", {}).items():
+        plan, flown = e["planned"], e["flown"]
+        if plan is None or flown is None:
+            continue
+        lines.append(
+            f"energy, drone {sysid}: planned {plan['battery_share']:.0%} of the pack "
+            f"({(plan['flight_time_s'] + plan['event_time_s']) / 60:.1f} min with a target "
+            f"allowance, {plan['mean_current_a']} A), flown {flown['battery_share']:.0%} "
+            f"({flown['flight_time_s'] / 60:.1f} min, {flown['mean_current_a']} A)"
+        )
     for sysid, s in summary["final_states"].items():
         lines.append(f"drone {sysid}: {s}")
     for f in summary["faults"]:

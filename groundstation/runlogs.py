@@ -49,6 +49,9 @@ class DroneTrack:
     events: list[EventRecord] = field(default_factory=list)
     end: EndRecord | None = None
     last_truth: TruthRecord | None = None
+    sim_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # truth: the stub's own clock
+    flying: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # truth: armed, airborne
+    battery_frac: np.ndarray = field(default_factory=lambda: np.zeros(0))  # truth: remaining
 
     def phase_intervals(
         self, phase: str, t_of: Callable[[LogRecord], float]
@@ -125,6 +128,9 @@ class RunLogs:
                 [self.plane.to_enu(GeoPoint(r.lat_deg, r.lon_deg, r.alt_m)) for r in truth]
             )
             track.height_m = np.array([-r.down_m for r in truth])
+            track.sim_s = np.array([r.time_s for r in truth])
+            track.flying = np.array([r.armed and not r.landed for r in truth])
+            track.battery_frac = np.array([r.battery_remaining for r in truth])
         else:  # no truth: the companion's telemetry
             posed = [r for r in track.ticks if r.pose]
             track.t_s = np.array([self.t_of(r) for r in posed])
@@ -286,6 +292,42 @@ def separation_bound_m(logs: RunLogs) -> float:
     - 2 v (tau + 2 dt) with ramp 1.5 m, tau 0.3 s, dt 0.05 s, v the cruise speed."""
     p = logs.plan.parameters
     return p.sigma_ca_m - 1.5 - 2.0 * p.cruise_speed_m_s * (0.3 + 2 * 0.05)
+
+
+def energy_use(logs: RunLogs) -> dict[str, Any]:
+    """Per drone, what the plan's energy model said (`DronePlan.energy`) beside what the stub's
+    battery shows in the truth log: the time flown (armed and airborne, simulated seconds), the
+    charge used (the sum of the drops in remaining charge while flying, so a swap in between
+    adds up, times the plan's capacity) and the mean currents of both."""
+    capacity_mah = logs.plan.vehicle.capacity_mah if logs.plan.vehicle else None
+    out: dict[str, Any] = {}
+    for sysid, track in logs.tracks.items():
+        planned = logs.plan.drones[sysid].energy if sysid in logs.plan.drones else None
+        row: dict[str, Any] = {"planned": None, "flown": None}
+        if planned is not None:
+            planned_s = planned.flight_time_s + planned.event_time_s
+            row["planned"] = {
+                "flight_time_s": planned.flight_time_s,
+                "event_time_s": planned.event_time_s,
+                "charge_mah": round(planned.charge_mah, 1),
+                "battery_share": planned.battery_share,
+                "fits": planned.fits,
+                "mean_current_a": round(planned.charge_mah * 3.6 / planned_s, 2)
+                if planned_s > 0 else None,
+            }
+        if track.truth and len(track.sim_s) > 1 and capacity_mah:
+            both = track.flying[1:] & track.flying[:-1]
+            flown_s = float(np.sum(np.diff(track.sim_s)[both]))
+            drops = np.clip(track.battery_frac[:-1] - track.battery_frac[1:], 0.0, None)
+            used_mah = float(np.sum(drops[both])) * capacity_mah
+            row["flown"] = {
+                "flight_time_s": round(flown_s, 1),
+                "charge_mah": round(used_mah, 1),
+                "battery_share": round(used_mah / capacity_mah, 4),
+                "mean_current_a": round(used_mah * 3.6 / flown_s, 2) if flown_s > 0 else None,
+            }
+        out[str(sysid)] = row
+    return out
 
 
 def final_states(logs: RunLogs) -> dict[str, Any]:

@@ -76,6 +76,21 @@ def test_the_papers_scenario(tmp_path: Path) -> None:
     assert summary["coverage_fraction"] > 0.99
     for name in ("fig3_trajectories.png", "fig4_distances.png", "fig5_controls.png"):
         assert (out / "figures" / name).stat().st_size > 10_000
+    # issue 15: the plan's energy estimate beside the stub's battery (10 Ah profile)
+    for sysid, energy in summary["energy"].items():
+        planned, flown = energy["planned"], energy["flown"]
+        assert planned["fits"], sysid
+        assert flown["charge_mah"] <= planned["charge_mah"], (sysid, energy)
+        assert flown["mean_current_a"] == pytest.approx(planned["mean_current_a"], rel=0.1)
+    # issue 15: the recruits fly straight and smoothly to the ring; the patrol keeps to its lanes
+    quality = summary["flight_quality"]
+    assert quality["phase3_duration_s"] < 111.0, quality
+    for sysid, leg in quality["approach"].items():
+        assert leg["path_ratio"] <= 1.2, (sysid, leg)
+        assert leg["oscillation_pp_m"] < 0.5, (sysid, leg)
+        assert leg["max_outside_area_m"] < 1.0, (sysid, leg)
+    for sysid, error in quality["patrol_tracking_error_m"].items():
+        assert error["p95"] < 1.5, (sysid, error)
 
 
 def test_six_drones_two_targets_and_a_malformed_message_burst(tmp_path: Path) -> None:
