@@ -47,7 +47,11 @@ def test_px4_offboard_after_one_setpoint_then_rtl_when_the_setpoints_stop(stubs,
     assert modes == {PX4_OFFBOARD}
     lpn = [m for m in received if m.get_type() == "LOCAL_POSITION_NED"][-1]
     assert lpn.z < -4.0 and lpn.x > 2.0
-    assert lpn.vx == pytest.approx(1.0, abs=0.1)
+    # PX4 OFFBOARD does not reach the command in 4 s: its velocity PID works against the SIH
+    # drag (docs/stub.md, "Velocity response": of a 2 m/s step, 1.55 m/s after 3 s and 1.66
+    # after 5 s on SITL, 1.62 after 5 s on the stub; linear, so about 0.78 m/s of this 1 m/s
+    # after 4 s). Not 0 (the setpoint ignored) and not 1.0 (an ideal, instant response).
+    assert 0.7 < lpn.vx < 0.9, lpn.vx
     client.wait("STATUSTEXT", 1.0, lambda m: "no offboard signal" in m.text)
     client.wait_mode(PX4_RTL, timeout_s=1.0)
     records = stub.truth()
@@ -90,9 +94,14 @@ def test_px4_offboard_body_frame_and_refused_setpoints(stubs, clients, unused_ud
     # BODY_NED: forward is the heading (yaw 0 -> north)
     client.stream_velocity(0, 0, 0, wall_s=0.2)
     assert client.set_mode_px4(6) == 0
-    received = client.stream_velocity(2.0, 0.0, 0.0, wall_s=0.3, frame=M.MAV_FRAME_BODY_NED)
+    # 5 s simulated of 2 m/s forward
+    received = client.stream_velocity(2.0, 0.0, 0.0, wall_s=0.5, frame=M.MAV_FRAME_BODY_NED)
     lpn = [m for m in received if m.get_type() == "LOCAL_POSITION_NED"][-1]
-    assert lpn.vx > 1.5 and abs(lpn.vy) < 0.2
+    # PX4 OFFBOARD's velocity PID against the SIH drag (docs/stub.md, "Velocity response"):
+    # 1.62 m/s after 5 s of a 2 m/s command (SITL 1.66; 1.55 after 3 s, 1.81 after 10 s); the
+    # setpoint ignored would give 0, an ideal response 2.0
+    assert 1.45 < lpn.vx < 1.8, lpn.vx
+    assert abs(lpn.vy) < 0.2
 
 
 def test_ardupilot_guided_velocity_times_out_after_3_s_position_holds(stubs, clients,
