@@ -74,8 +74,19 @@ async def test_mavsdk_flight(stubs, unused_udp_port, autopilot):
             telemetry.subscribe_position_velocity_ned(),
             lambda pv: pv.position.north_m - start.position.north_m > 3.0, 15.0,
         )
-        assert moved.velocity.north_m_s == pytest.approx(1.5, abs=0.15)
-        assert moved.velocity.east_m_s == pytest.approx(-1.0, abs=0.15)
+        # The 3 m north take about 3.3 s. ArduCopter GUIDED's jerk-limited shaping is at the
+        # command by then (docs/stub.md, "Velocity response": 1.92 m/s of a 2 m/s step after
+        # 2 s, 1.96 after 3 s on SITL 4.6.2). PX4 OFFBOARD's velocity PID against the SIH drag
+        # is not: 1.49 m/s after 2 s, 1.55 after 3 s of a 2 m/s step on SITL (the stub 1.41
+        # and 1.62 after 5 s), about 77 % of the command, so 1.15 / -0.77 m/s here. Neither 0
+        # (the setpoint ignored) nor, on PX4, the command itself (an ideal response).
+        share = 1.0 if autopilot == "ardupilot" else 0.77
+        assert moved.velocity.north_m_s == pytest.approx(1.5 * share, abs=0.1)
+        assert moved.velocity.east_m_s == pytest.approx(-1.0 * share, abs=0.1)
+        # either way along the commanded direction (both act on the horizontal velocity error
+        # as one vector, from rest)
+        assert math.atan2(moved.velocity.east_m_s, moved.velocity.north_m_s) == pytest.approx(
+            math.atan2(-1.0, 1.5), abs=0.1)
         assert moved.position.east_m < start.position.east_m - 1.5
         await offboard.stop()
         await action.land()
