@@ -58,14 +58,20 @@ def test_parameter_protocol(stubs, clients, unused_udp_port):
     stubs(stub_args(unused_udp_port, speedup=5.0))
     client.first_heartbeat()
     client.mav.param_request_list_send(1, 1)
-    values = {}
-    while len(values) < 17:
+    # as a ground station does: the count from PARAM_VALUE.param_count, not a fixed number
+    # (PX4's list grows with what is modelled: ~30 with the velocity response's gains)
+    first = client.wait("PARAM_VALUE")
+    values = {first.param_id: first}
+    for _ in range(first.param_count - 1):
         pv = client.wait("PARAM_VALUE")
         values[pv.param_id] = pv
-    first = next(iter(values.values()))
+    assert len(values) == first.param_count  # each once
     assert {pv.param_count for pv in values.values()} == {first.param_count}
     assert sorted(pv.param_index for pv in values.values()) == list(range(first.param_count))
     assert values["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
+    # the velocity response's PX4 defaults (docs/stub.md, "Velocity response")
+    assert values["MPC_XY_VEL_P_ACC"].param_value == pytest.approx(1.8)
+    assert values["MPC_XY_VEL_I_ACC"].param_value == pytest.approx(0.4)
     # PX4 integers travel bit-cast in the float field
     gf = values["GF_ACTION"]
     assert gf.param_type == M.MAV_PARAM_TYPE_INT32
