@@ -28,6 +28,7 @@ from companion.vehicle import (
     VehicleAdapter,
     VehicleConfig,
     VehicleNotReady,
+    VehicleState,
     VelocityEnu,
 )
 from swarmcore.errors import CommandRejected, CommandTimeout
@@ -65,12 +66,22 @@ def config_for(port: int, tmp_path: Path) -> VehicleConfig:
                          tlog_path=tmp_path / "flight.tlog")
 
 
-async def fly(vehicle: VehicleAdapter, command: VelocityEnu, duration_s: float) -> None:
-    """A control tick at 20 Hz of vehicle time for `duration_s` vehicle seconds."""
+TICK_S = 0.05  # the control tick, 20 Hz of vehicle time
+
+
+async def fly(vehicle: VehicleAdapter, command: VelocityEnu, duration_s: float) -> VehicleState:
+    """`command` on every control tick until the telemetry reports `duration_s` vehicle seconds
+    after the first one; returns that state. Timed by the telemetry, not by the clock alone: on a
+    loaded machine the stub can pause while the vehicle clock extrapolates, and the last report
+    would then be stale (a state from well before the end of the leg)."""
     t0 = vehicle.clock.now_s()
-    while vehicle.clock.now_s() - t0 < duration_s:
+    for _ in range(round(duration_s / TICK_S) * 10 + 100):  # bounded: 10 times the ticks due
+        state = vehicle.state()
+        if state.position_time_s - t0 >= duration_s:
+            return state
         vehicle.submit(command)
-        await vehicle.clock.sleep(0.05)
+        await vehicle.clock.sleep(TICK_S)
+    raise AssertionError(f"no telemetry {duration_s} s after the start of the leg")
 
 
 async def climb(vehicle: VehicleAdapter, height_m: float) -> None:
@@ -109,18 +120,29 @@ async def test_flight_takeoff_velocity_rtl_land(
         assert vehicle.state().mode is FlightMode.OFFBOARD
 
         start = vehicle.state()
-        await fly(vehicle, VelocityEnu(0.0, 2.0, 0.0, 0.0), 6.0)  # 2 m/s north, 6 s
-        end = vehicle.state()
+        end = await fly(vehicle, VelocityEnu(0.0, 2.0, 0.0, 0.0), 10.0)  # 2 m/s north, 10 s
         assert end.mode is FlightMode.OFFBOARD
         moved_n = end.y_m - start.y_m
-        assert 8.0 < moved_n < 12.5, f"moved {moved_n:.2f} m north, expected about 12 less lag"
+        # The autopilots' responses to this step (docs/stub.md, "Velocity response", 2 m/s for
+        # 10 s as measured on SITL): PX4 OFFBOARD's velocity PID against the SIH drag never
+        # quite gets there, 15.5 m and 1.81 m/s at the end (the stub 15.4 m, 1.81 m/s; 1.62 m/s
+        # after 5 s, still rising: hence 10 s, where it changes by 0.03 m/s per second);
+        # ArduCopter GUIDED's jerk-limited shaping is at 2 m/s within 3 s, 18.3 m (SITL and
+        # stub). A stub that ignored the setpoint would not move, an ideal one would fly 20 m.
+        distance_m, speed_m_s = (15.4, 1.81) if autopilot == "px4" else (18.3, 2.0)
+        flown_s = end.position_time_s - start.position_time_s
+        flown = f"{moved_n:.2f} m north, {end.vy_m_s:.2f} m/s at the end, in {flown_s:.2f} s"
+        assert moved_n == pytest.approx(distance_m, abs=1.0), flown
+        assert end.vy_m_s == pytest.approx(speed_m_s, abs=0.15), flown
         assert abs(end.x_m - start.x_m) < 1.0
         assert abs(end.z_m - start.z_m) < 1.0
-        assert end.vy_m_s == pytest.approx(2.0, abs=0.4)
 
-        await fly(vehicle, VelocityEnu(-1.5, 0.0, 0.0, 0.3), 3.0)  # west, turning left
-        turned = vehicle.state()
-        assert turned.x_m < end.x_m - 2.5
+        turned = await fly(vehicle, VelocityEnu(-1.5, 0.0, 0.0, 0.3), 3.0)  # west, turning left
+        # the same responses from 2 m/s north to 1.5 m/s west, 3 s: the stub's calibrated models
+        # give 2.7 m west for PX4 (0.75 of the 3.6 m that 3 s of a 2 m/s step cover; the SITL
+        # figures above give 3.5 m) and 3.1 m for ArduCopter; an ideal response 4.5 m
+        west_m = end.x_m - turned.x_m
+        assert west_m == pytest.approx(2.7 if autopilot == "px4" else 3.1, abs=0.4), west_m
         assert vehicle.streamer.stats.rejected_non_finite == 0
 
         await vehicle.rtl()
@@ -257,8 +279,12 @@ async def test_controller_stall_stops_the_stream_and_the_autopilot_failsafe_acts
         await vehicle.wait_ready(60.0)
         await climb(vehicle, 8.0)
         await vehicle.start_offboard()
-        await fly(vehicle, VelocityEnu(2.0, 0.0, 0.0, 0.0), 3.0)
-        assert vehicle.state().vx_m_s == pytest.approx(2.0, abs=0.4)
+        moving = await fly(vehicle, VelocityEnu(2.0, 0.0, 0.0, 0.0), 3.0)
+        # moving as commanded (docs/stub.md, "Velocity response", 3 s of a 2 m/s step): PX4
+        # OFFBOARD's velocity PID against the SIH drag 1.55 m/s on SITL (the stub 1.50),
+        # ArduCopter GUIDED 1.96 m/s (the stub 1.99)
+        speed_m_s = 1.52 if autopilot == "px4" else 1.98
+        assert moving.vx_m_s == pytest.approx(speed_m_s, abs=0.15)
         # The controller hangs: no more submits. The streamer must go quiet by itself...
         stalled_s = vehicle.clock.now_s()
         await vehicle.wait_for(lambda: vehicle.streamer.stats.stale_stops >= 1, 5.0,
@@ -300,7 +326,10 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             t0 = vehicle.clock.now_s()
-            while vehicle.clock.now_s() - t0 < 4.0:  # 2 m/s east while the link is sprayed
+            # 2 m/s east while the link is sprayed, until the telemetry is 4 s on (see fly)
+            for _ in range(round(4.0 / TICK_S) * 10 + 100):
+                if vehicle.state().position_time_s - t0 >= 4.0:
+                    break
                 vehicle.submit(VelocityEnu(2.0, 0.0, 0.0, 0.0))
                 for _ in range(5):
                     if rng.random() < 0.5:
@@ -310,7 +339,9 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
                         flip[rng.randrange(1, len(flip))] ^= 1 << rng.randrange(8)
                         junk = bytes(flip)
                     sock.sendto(junk, ("127.0.0.1", unused_udp_port))
-                await vehicle.clock.sleep(0.05)
+                await vehicle.clock.sleep(TICK_S)
+            else:
+                raise AssertionError("no telemetry 4 s after the start of the leg")
         finally:
             sock.close()
         end = vehicle.state()
@@ -318,7 +349,12 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
         stats = vehicle.link_stats
         assert stats is not None and stats.bad_frames >= 100  # dropped by the transport
         assert vehicle.state().mode is FlightMode.OFFBOARD
-        assert 5.5 < end.x_m - start.x_m < 8.5  # the commanded motion, nothing else
+        # the commanded motion, nothing else: 2 m/s for 4 s through PX4 OFFBOARD's velocity PID
+        # against the SIH drag covers about 5.2 m on SITL, 5.1 m on the stub (docs/stub.md,
+        # "Velocity response": 1.29 m/s after 1 s, 1.55 after 3 s); 0 if the setpoints were
+        # lost in the garbage, 8 for an ideal response
+        moved_e = end.x_m - start.x_m
+        assert 4.5 < moved_e < 6.0, moved_e
         assert abs(end.y_m - start.y_m) < 0.5
         assert vehicle.link_state is LinkState.CONNECTED
         await vehicle.land()
