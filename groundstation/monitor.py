@@ -5,9 +5,13 @@
 
 Per drone: its link (`ok`; `stale` when its last state is older than `--stale` seconds; `gone`
 when its liveliness token vanished; `wait` with a token but no state yet), phase, position in the
-mission frame, battery, link age (seconds since its last state arrived), alerts it sent, the
-target it works on. Per target (by id): its furthest status (suspected, dismissed, confirmed,
-identified), position, detecting drone, the drones that reported it.
+mission frame, battery, link age (seconds since its last state arrived), alerts it sent, its
+patrol progress (the patrol clock's tau over the trajectory's end, `PatrolProgress`: `42%`;
+`done` once finished; `-` when not reported, before its patrol begins), the target it works on.
+A drone in `await_swap` has landed on energy and waits for a fresh pack and the operator's
+`groundstation resume PLAN_DIR --drone N`; its progress column says where it will resume.
+Per target (by id): its furthest status (suspected, dismissed, confirmed, identified), position,
+detecting drone, the drones that reported it.
 
 On a terminal the frame is redrawn in place (ANSI cursor home + clear) every `--interval`; when
 stdout is not a terminal (a pipe, a log) frames are printed one after the other, each headed by
@@ -38,6 +42,8 @@ from swarmcore.wire import (
     DroneState,
     DroneStatus,
     Keys,
+    PatrolProgress,
+    Phase,
     TargetAlert,
     WireDecoder,
     WireModel,
@@ -47,6 +53,7 @@ DEFAULT_STALE_S = 2.0
 DEFAULT_INTERVAL_S = 1.0
 ONCE_DURATION_S = 2.0
 CLEAR = "\x1b[H\x1b[2J"
+PHASE_W = max(len(phase.value) for phase in Phase)  # await_swap
 
 _RANK = {AlertKind.SUSPECTED: 0, AlertKind.DISMISSED: 1, AlertKind.CONFIRMED: 2,
          AlertKind.IDENTIFIED: 3}
@@ -126,6 +133,18 @@ def _control(holder: ControlHolder) -> str:
     return "PILOT" if holder is ControlHolder.PILOT else holder.value
 
 
+def _progress(progress: PatrolProgress | None) -> str:
+    """`42%` of the patrol's time (tau / end, rounded down: 100% only once `done`)."""
+    if progress is None:
+        return "-"
+    if progress.done:
+        return "done"
+    if not progress.end_s > 0.0:
+        return "-"
+    share = min(0.99, max(0.0, progress.tau_s / progress.end_s))
+    return f"{math.floor(100.0 * share)}%"
+
+
 def _num(value: float, width: int, digits: int = 1) -> str:
     return f"{value:>{width}.{digits}f}" if math.isfinite(value) else f"{'-':>{width}}"
 
@@ -140,8 +159,8 @@ def render(
     lines = [
         f"mission {mission}  drones {len(view.drones)} (ok {up})  targets {len(view.targets)}"
         + (f"  {clock_text}" if clock_text else ""),
-        f"{'drone':>5} {'link':<5} {'phase':<9} {'control':<9} {'x_m':>8} {'y_m':>8} {'z_m':>6} "
-        f"{'batt':>5} {'age_s':>6} {'alerts':>6}  target",
+        f"{'drone':>5} {'link':<5} {'phase':<{PHASE_W}} {'control':<9} {'x_m':>8} {'y_m':>8} "
+        f"{'z_m':>6} {'batt':>5} {'age_s':>6} {'alerts':>6} {'patrol':>6}  target",
     ]
     if not view.drones:
         lines.append("  (no drone seen yet)")
@@ -150,19 +169,20 @@ def render(
         s = d.state
         age = "-" if d.received_s is None else f"{now_s - d.received_s:.1f}"
         if s is not None:
-            cells = (f"{s.phase.value:<9} {_control(s.control):<9} {_num(s.x_m, 8)} "
+            cells = (f"{s.phase.value:<{PHASE_W}} {_control(s.control):<9} {_num(s.x_m, 8)} "
                      f"{_num(s.y_m, 8)} {_num(s.z_m, 6)} {s.battery_frac:>5.0%}")
-            target = s.target_id or "-"
+            target, progress = s.target_id or "-", _progress(s.patrol)
         elif d.status is not None:
             st = d.status
             battery = "-" if st.battery_frac is None else f"{st.battery_frac:.0%}"
-            cells = (f"{st.phase.value:<9} {_control(st.control):<9} {'-':>8} {'-':>8} {'-':>6} "
-                     f"{battery:>5}")
-            target = st.target_id or "-"
+            cells = (f"{st.phase.value:<{PHASE_W}} {_control(st.control):<9} {'-':>8} {'-':>8} "
+                     f"{'-':>6} {battery:>5}")
+            target, progress = st.target_id or "-", _progress(st.patrol)
         else:
-            cells = f"{'-':<9} {'-':<9} {'-':>8} {'-':>8} {'-':>6} {'-':>5}"
-            target = "-"
-        lines.append(f"{sysid:>5} {links[sysid]:<5} {cells} {age:>6} {d.alerts:>6}  {target}")
+            cells = f"{'-':<{PHASE_W}} {'-':<9} {'-':>8} {'-':>8} {'-':>6} {'-':>5}"
+            target, progress = "-", "-"
+        lines.append(f"{sysid:>5} {links[sysid]:<5} {cells} {age:>6} {d.alerts:>6} "
+                     f"{progress:>6}  {target}")
     if view.targets:
         lines.append(f"{'target':<10} {'status':<10} {'x_m':>8} {'y_m':>8} {'by':>3}  reported by")
     for target_id in sorted(view.targets):

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 
 from companion.control.formation import default_ring_radius_m
 from companion.control.references import orbit_reference
+from companion.control.tasks.ring import ring_slot_xy
 from companion.control.types import Objective, OwnState, Reference, RingSpec, Target
 from companion.energy import HomeLeg, home_need_frac
 from companion.mission import targets as book
@@ -392,12 +393,20 @@ def _patrol(state: MissionState, tick: _Tick) -> _Result:
         state = replace(state, patrol_clock=clock)
         tick.log("patrol", f"patrol paused at tau = {clock.tau_paused_s:.1f} s: not in control")
     if not clock.running and clock.tau_paused_s < patrol.end_time_s:  # rejoin, unless done
+        # Back to w(tau paused), settled there, before tau runs again (from rest, `PatrolClock`
+        # eases its rate in): switching to TRACK on the way in, maybe against the lane's
+        # direction, left a lagging vehicle overshooting its reference by up to 16 m.
         (x_m, y_m, z_m, yaw_rad), _ = patrol.sample(clock.tau_paused_s)
         away_m = math.dist(_own_xyz(own), (x_m, y_m, z_m))
-        if away_m > config.rejoin_tolerance_m or not inputs.vehicle.in_control:
+        speed_m_s = math.hypot(own.vx_m_s, own.vy_m_s)
+        if (
+            away_m > config.rejoin_tolerance_m
+            or speed_m_s > config.rejoin_speed_m_s
+            or not inputs.vehicle.in_control
+        ):
             objective = Objective.goto(x_m, y_m, z_m, yaw_rad=yaw_rad)
             return state, MissionOutput(Phase.PATROL, objective, patrol_time_s=clock.tau_paused_s)
-        clock = clock.run_from(tick.t_s)
+        clock = clock.run_from(tick.t_s, config.rejoin_ramp_s)
         state = replace(state, patrol_clock=clock)
         tick.log("patrol", f"patrol runs from tau = {clock.tau_paused_s:.1f} s")
     tau_s = clock.tau_s(tick.t_s)
@@ -408,7 +417,9 @@ def _patrol(state: MissionState, tick: _Tick) -> _Result:
         state = replace(state, patrol_done=True)
         return _go_home_now(state, tick, "patrol finished")
     (x_m, y_m, z_m, yaw_rad), (vx, vy, vz, yaw_rate) = patrol.sample(tau_s)
-    reference = Reference(x_m, y_m, z_m, vx, vy, vz, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
+    rate = clock.rate(tick.t_s)  # d tau / dt: w(tau(t))'s velocity is w_dot(tau) x rate
+    reference = Reference(x_m, y_m, z_m, rate * vx, rate * vy, rate * vz, yaw_rad=yaw_rad,
+                          yaw_rate_rad_s=rate * yaw_rate)
     return state, MissionOutput(Phase.PATROL, Objective.track(reference), patrol_time_s=tau_s)
 
 
@@ -813,11 +824,19 @@ def _identify(state: MissionState, tick: _Tick) -> _Result:
     cx, cy, cz = identification.centre
     away_m = math.hypot(own.x_m - cx, own.y_m - cy)
     if away_m > identification.radius_m + 2.0 * config.sigma_ca_m:
-        # Far from the ring: straight to its nearest point (the way was checked to lie inside
-        # the keep-in), camera on the target; the ring's spacing is taken up once there. The
-        # ring tasks alone would spiral in, their tangential pull growing with the distance.
-        f = identification.radius_m / away_m
-        x_m, y_m = cx + f * (own.x_m - cx), cy + f * (own.y_m - cy)
+        # Far from the ring: straight to its slot (the way was checked to lie inside the
+        # keep-in), camera on the target: the point the controller's RING approach flies at
+        # too (`ring_slot_xy`), so the handover to RING makes no swerve. The ring tasks alone
+        # would spiral in, their tangential pull growing with the distance.
+        bearings = [
+            (drone_id, math.atan2(p[1] - cy, p[0] - cx))
+            for drone_id, p in members.items()
+            if drone_id != config.drone_id
+        ]
+        x_m, y_m = ring_slot_xy(
+            Target(cx, cy, cz), identification.radius_m, config.drone_id, own.x_m, own.y_m,
+            bearings,
+        )
         facing_rad = math.atan2(cy - own.y_m, cx - own.x_m)
         objective = Objective.goto(x_m, y_m, identification.altitude_m, yaw_rad=facing_rad)
         return state, MissionOutput(

@@ -68,7 +68,10 @@ class MissionConfig:
     alert_repeat_s: float = 5.0  # the ring's owner repeats CONFIRMED this often
     takeoff_tolerance_m: float = 1.0
     takeoff_timeout_s: float = 90.0
-    rejoin_tolerance_m: float = 2.0  # resume w(t) once this close to where it left it
+    rejoin_tolerance_m: float = 2.0  # resume w(t) once this close to where it left it ...
+    rejoin_speed_m_s: float = 1.0  # ... and settled there (horizontal speed at most this)
+    rejoin_ramp_s: float = 4.0  # the patrol clock's rate eases from 0 to 1 over this (5 m/s
+    # lanes: the reference accelerates at 1.25 m/s^2, about the plan's 1 m/s^2 at lane ends)
     home_tolerance_m: float = 2.0
     return_battery_frac: float = 0.25  # fallback only: no measured drain (no current, capacity)
     land_battery_frac: float = 0.12  # critical: land where it is (backstop)
@@ -117,6 +120,10 @@ class MissionConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"MissionConfig.{name} must be > 0, got {value}")
+        if not (math.isfinite(self.rejoin_speed_m_s) and self.rejoin_speed_m_s > 0.0):
+            raise ValueError("MissionConfig.rejoin_speed_m_s must be > 0")
+        if not (math.isfinite(self.rejoin_ramp_s) and self.rejoin_ramp_s >= 0.0):
+            raise ValueError("MissionConfig.rejoin_ramp_s must be >= 0")
         if not (math.isfinite(self.energy_margin_frac) and self.energy_margin_frac >= 0.0):
             raise ValueError("MissionConfig.energy_margin_frac must be >= 0")
 
@@ -216,27 +223,45 @@ class Candidate:
 
 @dataclass(frozen=True, slots=True)
 class PatrolClock:
-    """The patrol's mission time tau: t - epoch while running; frozen while paused.
+    """The patrol's mission time tau: frozen at `tau_paused_s` while paused; running again
+    from `running_since_s`, with its rate eased from 0 to 1 over `ramp_s`.
 
-    After a pause the drone first flies back to w(tau_paused) (`rejoining`), then the epoch is
-    re-based so that tau continues from where it stopped.
+    After a pause the drone first flies back to w(tau_paused) and settles there (rejoining),
+    then the clock runs again from tau_paused. The ramp makes the reference w(tau(t)) leave
+    the drone from rest (its velocity w_dot(tau) x the rate, `rate`) instead of at the lane's
+    speed: a vehicle that responds within a second or so would otherwise lag and then
+    overshoot it by metres. tau(t) = tau_paused + e^2 / (2 ramp) for the elapsed time
+    e < ramp, then tau_paused + e - ramp / 2: the same path, flown slower at first.
     """
 
     tau_paused_s: float
-    epoch_s: float | None = None  # None: paused (or rejoining)
+    running_since_s: float | None = None  # None: paused (or rejoining)
+    ramp_s: float = 0.0
 
     def tau_s(self, t_s: float) -> float:
-        return self.tau_paused_s if self.epoch_s is None else t_s - self.epoch_s
+        if self.running_since_s is None:
+            return self.tau_paused_s
+        elapsed_s = max(0.0, t_s - self.running_since_s)
+        if elapsed_s < self.ramp_s:
+            return self.tau_paused_s + elapsed_s * elapsed_s / (2.0 * self.ramp_s)
+        return self.tau_paused_s + elapsed_s - 0.5 * self.ramp_s
+
+    def rate(self, t_s: float) -> float:
+        """d tau / dt, in [0, 1]: 0 while paused, easing up to 1 over the ramp."""
+        if self.running_since_s is None:
+            return 0.0
+        elapsed_s = max(0.0, t_s - self.running_since_s)
+        return 1.0 if elapsed_s >= self.ramp_s else elapsed_s / self.ramp_s
 
     def pause(self, t_s: float) -> PatrolClock:
-        return PatrolClock(self.tau_s(t_s), None)
+        return PatrolClock(self.tau_s(t_s))
 
-    def run_from(self, t_s: float) -> PatrolClock:
-        return PatrolClock(self.tau_paused_s, t_s - self.tau_paused_s)
+    def run_from(self, t_s: float, ramp_s: float = 0.0) -> PatrolClock:
+        return PatrolClock(self.tau_paused_s, t_s, ramp_s)
 
     @property
     def running(self) -> bool:
-        return self.epoch_s is not None
+        return self.running_since_s is not None
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from functools import partial
 
 from groundstation.monitor import SwarmView, render
-from swarmcore.wire import AlertKind, ControlHolder, DroneStatus, Phase
+from swarmcore.wire import AlertKind, ControlHolder, DroneStatus, PatrolProgress, Phase
 from tests.support.states import drone_state, target_alert
 
 state = partial(drone_state, x_m=1.0, y_m=2.0, battery=0.8)
@@ -25,10 +25,35 @@ def test_drones_with_phase_position_battery_and_link_age() -> None:
     text = render(view, 10.5, "paper")
     assert text.splitlines()[0].startswith("mission paper  drones 2 (ok 2)  targets 0")
     r = rows(text)
-    assert r["1"] == ["1", "ok", "patrol", "none", "12.3", "2.0", "20.0", "81%", "0.5", "0", "-"]
-    assert r["2"] == [
-        "2", "ok", "inspect", "none", "1.0", "2.0", "20.0", "80%", "1.5", "0", "T001-0001"
+    assert r["1"] == [
+        "1", "ok", "patrol", "none", "12.3", "2.0", "20.0", "81%", "0.5", "0", "-", "-"
     ]
+    assert r["2"] == [
+        "2", "ok", "inspect", "none", "1.0", "2.0", "20.0", "80%", "1.5", "0", "-", "T001-0001"
+    ]
+
+
+def test_patrol_progress_and_the_wait_for_a_battery_swap() -> None:
+    view = SwarmView()
+    resuming = PatrolProgress(tau_s=421.9, end_s=1000.0)
+    view.on_state(state(1, phase=Phase.AWAIT_SWAP, patrol=resuming), now_s=1.0)
+    view.on_state(state(2, patrol=PatrolProgress(tau_s=1000.0, end_s=1000.0, done=True)), 1.0)
+    view.on_state(state(3, patrol=PatrolProgress(tau_s=999.9, end_s=1000.0)), 1.0)
+    view.on_state(DroneStatus(sender=4, t_s=0.0, phase=Phase.AWAIT_SWAP, battery_frac=0.3,
+                              control=ControlHolder.NONE, reason="on the ground",
+                              patrol=PatrolProgress(tau_s=50.0, end_s=200.0)), 1.0)
+    text = render(view, 1.5, "paper")
+    r = rows(text)
+    assert r["1"] == [
+        "1", "ok", "await_swap", "none", "1.0", "2.0", "20.0", "80%", "0.5", "0", "42%", "-"
+    ]
+    assert r["2"][10] == "done"
+    assert r["3"][10] == "99%"  # 100 % only once done
+    assert r["4"][2:11] == ["await_swap", "none", "-", "-", "-", "30%", "0.5", "0", "25%"]
+    # the widest phase keeps the columns aligned: every control cell starts where its header does
+    lines = text.splitlines()
+    column = lines[1].index("control")
+    assert all(line[column - 1] == " " and line[column] != " " for line in lines[2:])
 
 
 def test_who_flies_each_drone_and_no_ghost_pose() -> None:

@@ -34,11 +34,20 @@ PATROL = Trajectory(
     ]
 )
 AIRBORNE = VehicleStatus(link_ok=True, ready=True, airborne=True)
+RAMP_S = MissionConfig(drone_id=1).rejoin_ramp_s
 ON_GROUND = VehicleStatus(link_ok=True, ready=True, airborne=False)
 
 
 def own(x: float = 0.0, y: float = 0.0, z: float = ALT_M, yaw: float = 0.0) -> OwnState:
     return OwnState(x, y, z, yaw)
+
+
+def eased_s(elapsed_s: float, ramp_s: float = RAMP_S) -> float:
+    """How far tau has run `elapsed_s` after the patrol clock starts again (its rate eased in
+    over `ramp_s`, `PatrolClock`)."""
+    if elapsed_s < ramp_s:
+        return elapsed_s * elapsed_s / (2.0 * ramp_s)
+    return elapsed_s - 0.5 * ramp_s
 
 
 def seen(x: float, y: float, t_s: float = 0.0, confidence: float = 0.9) -> Detection:
@@ -112,10 +121,11 @@ def patrolling(config: MissionConfig, at_tau_s: float = 5.0) -> Runner:
     assert runner.phase is Phase.TAKEOFF
     runner.tick(own=own(0.0, 0.0, ALT_M))
     assert runner.phase is Phase.PATROL
-    runner.tick(own=own(0.0, 0.0, ALT_M))  # on w(0): the patrol clock starts
-    t_start = runner.t_s
-    while runner.t_s - t_start < at_tau_s - 1e-9:
-        (x, y, z, _), _ = PATROL.sample(runner.t_s + 0.1 - t_start)
+    runner.tick(own=own(0.0, 0.0, ALT_M))  # on w(0), at rest: the patrol clock starts
+    clock = runner.state.patrol_clock
+    assert clock is not None and clock.running
+    while clock.tau_s(runner.t_s) < at_tau_s - 1e-9:  # on w(tau) (its rate eased in first)
+        (x, y, z, _), _ = PATROL.sample(clock.tau_s(runner.t_s + 0.1))
         runner.tick(own=own(x, y, z))
     return runner
 

@@ -10,7 +10,7 @@ from companion.control.types import ControlMode
 from companion.mission import MissionConfig, MissionInputs, MissionState, VehicleStatus, step
 from swarmcore.wire import CommandKind, MissionCommand, MissionStart, Phase
 
-from .helpers import AIRBORNE, ALT_M, ON_GROUND, PATROL, Runner, own, patrolling
+from .helpers import AIRBORNE, ALT_M, ON_GROUND, PATROL, Runner, eased_s, own, patrolling
 
 CONFIG = MissionConfig(drone_id=1)
 
@@ -70,7 +70,7 @@ def test_takeoff_reaches_altitude_then_patrols_or_times_out() -> None:
 def test_patrol_tracks_w_of_mission_time() -> None:
     runner = patrolling(CONFIG, at_tau_s=3.0)
     tau_s = runner.outputs[-1].patrol_time_s
-    assert tau_s is not None and tau_s >= 3.0
+    assert tau_s is not None and tau_s >= 3.0 - 1e-9
     out = runner.tick(own=own(15.0, 0.0, ALT_M))
     assert out.objective is not None and out.objective.mode is ControlMode.TRACK
     assert out.patrol_time_s == pytest.approx(tau_s + 0.1)
@@ -94,8 +94,8 @@ def test_patrol_starts_by_flying_to_w_at_its_start() -> None:
     out = runner.tick(own=own(-1.0, 0.0, ALT_M))
     assert out.objective is not None and out.objective.mode is ControlMode.TRACK
     assert out.patrol_time_s == 0.0  # tau starts now
-    out = runner.tick(dt_s=1.0, own=own(5.0, 0.0, ALT_M))
-    assert out.patrol_time_s == pytest.approx(1.0)
+    out = runner.tick(dt_s=1.0, own=own(0.0, 0.0, ALT_M))
+    assert out.patrol_time_s == pytest.approx(eased_s(1.0))  # its rate eased in
 
 
 def test_patrol_finished_return_land_landed() -> None:
@@ -152,6 +152,6 @@ def test_patrol_time_is_not_counted_while_away() -> None:
     out = runner.tick(own=own(x, y, z), vehicle=AIRBORNE)
     assert runner.phase is Phase.PATROL
     assert out.patrol_time_s == pytest.approx(tau_before, abs=0.11)
-    out = runner.tick(dt_s=2.0, own=own(x + 10.0, y, z))
-    assert out.patrol_time_s == pytest.approx(tau_before + 2.0, abs=0.11)
+    out = runner.tick(dt_s=2.0, own=own(x + 1.0, y, z))
+    assert out.patrol_time_s == pytest.approx(tau_before + eased_s(2.0), abs=0.11)
     assert math.isfinite(out.patrol_time_s or math.nan)

@@ -14,7 +14,7 @@ from companion.perception import Detection
 from swarmcore.wire import AlertKind, Phase, make_target_id
 from tests.support.states import drone_state
 
-from .helpers import ALT_M, PATROL, Runner, alert, own, patrolling, seen
+from .helpers import ALT_M, PATROL, Runner, alert, eased_s, own, patrolling, seen
 
 CONFIG = MissionConfig(drone_id=1)
 TARGET = (30.0, 8.0)
@@ -106,17 +106,14 @@ def test_false_positive_is_dismissed_and_the_patrol_resumes_where_it_left() -> N
     assert runner.phase is Phase.PATROL
     (dismissed,) = runner.alerts(AlertKind.DISMISSED)
     assert dismissed.confidence < 0.05  # only the frame that triggered Phase 2 matched
-    # first back to w(tau_paused), with the patrol clock still paused ...
-    assert out.objective is not None and out.objective.mode is ControlMode.GOTO
-    assert out.patrol_time_s == pytest.approx(tau_paused)
+    # the orbit (begun where the drone was) ends 1.8 m from w(tau_paused), slow: tau runs on
+    # from there (re-based), not from the wall time spent orbiting
     (px, py, pz, _), _ = PATROL.sample(tau_paused)
-    assert _reference_xyz(out) == pytest.approx((px, py, pz))
-    # ... then tau runs on from there (re-based), not from the wall time spent orbiting
-    out = runner.tick(own=own(px, py, pz))
     assert out.objective is not None and out.objective.mode is ControlMode.TRACK
     assert out.patrol_time_s == pytest.approx(tau_paused)
-    out = runner.tick(dt_s=1.0, own=own(px + 5.0, py, pz))
-    assert out.patrol_time_s == pytest.approx(tau_paused + 1.0)
+    assert _reference_xyz(out) == pytest.approx((px, py, pz))
+    out = runner.tick(dt_s=1.0, own=own(px, py, pz))
+    assert out.patrol_time_s == pytest.approx(tau_paused + eased_s(1.0))
     # the dismissed spot does not start Phase 2 again
     for _ in range(10):
         runner.tick(detections=(seen(*TARGET),))
@@ -370,7 +367,7 @@ def test_the_patrol_waits_while_the_vehicle_is_not_under_our_control() -> None:
     out = runner.tick(own=own(qx, qy, qz))  # control back, at the point where it stopped
     out = runner.tick(dt_s=1.0, own=own(qx, qy, qz))
     assert out.objective is not None and out.objective.mode is ControlMode.TRACK
-    assert out.patrol_time_s == pytest.approx(tau_paused + 1.0, abs=0.11)
+    assert out.patrol_time_s == pytest.approx(tau_paused + eased_s(1.0), abs=0.11)
 
 
 def test_a_teammate_whose_straight_way_leaves_the_keep_in_is_not_recruited_yet() -> None:
