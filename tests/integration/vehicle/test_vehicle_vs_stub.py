@@ -324,6 +324,7 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
         good = mavlink2.MAVLink_global_position_int_message(
             0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mavlink2.MAVLink(None, 1, 1))
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sprayed = 0
         try:
             t0 = vehicle.clock.now_s()
             # 2 m/s east while the link is sprayed, until the telemetry is 4 s on (see fly)
@@ -331,7 +332,9 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
                 if vehicle.state().position_time_s - t0 >= 4.0:
                     break
                 vehicle.submit(VelocityEnu(2.0, 0.0, 0.0, 0.0))
-                for _ in range(5):
+                # 100 datagrams per vehicle second, however late this tick is on a loaded machine
+                due = round((vehicle.clock.now_s() - t0) / TICK_S + 1) * 5
+                for _ in range(min(due - sprayed, 50)):
                     if rng.random() < 0.5:
                         junk = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80)))
                     else:  # a real frame with one byte flipped: bad CRC
@@ -339,6 +342,7 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
                         flip[rng.randrange(1, len(flip))] ^= 1 << rng.randrange(8)
                         junk = bytes(flip)
                     sock.sendto(junk, ("127.0.0.1", unused_udp_port))
+                    sprayed += 1
                 await vehicle.clock.sleep(TICK_S)
             else:
                 raise AssertionError("no telemetry 4 s after the start of the leg")
@@ -347,7 +351,10 @@ async def test_garbage_on_the_link_mid_flight_changes_nothing(
         end = vehicle.state()
         assert vehicle.handler_errors == 0 and vehicle.telemetry.dropped == 0
         stats = vehicle.link_stats
-        assert stats is not None and stats.bad_frames >= 100  # dropped by the transport
+        # dropped by the transport and counted (some datagrams count twice: a bad prefix, then
+        # a cut frame)
+        assert sprayed >= 300
+        assert stats is not None and stats.bad_frames >= sprayed * 0.9, (sprayed, stats)
         assert vehicle.state().mode is FlightMode.OFFBOARD
         # the commanded motion, nothing else: 2 m/s for 4 s through PX4 OFFBOARD's velocity PID
         # against the SIH drag covers about 5.2 m on SITL, 5.1 m on the stub (docs/stub.md,
