@@ -44,6 +44,13 @@ pytestmark = [pytest.mark.sitl, pytest.mark.integration, pytest.mark.slow,
               pytest.mark.timeout(900)]
 
 BATTERY_MAH = 1250.0  # BATT_CAPACITY at boot: at ~28 A 2 min 41 s; the mission needs ~3 min
+EDGE_MAH = 1150.0  # the stub test's pack: on the SITL the second sortie ends after the coverage
+PROGRESS_BUG = (
+    "companion bug: a low-energy return after the coverage part (tau >= coverage_end_s) ends "
+    "`landed` (machine._swap_next: nothing to resume) but Ticker.progress keys `finished` on "
+    "patrol_done only, so progress_drone1.json stays `flying` at tau 75.9 of 90.5 s, "
+    "DroneState.patrol.done is false, and a restarted companion restores it into await_swap"
+)
 LAND_BATTERY_FRAC = 0.12  # the companion's critical level (MissionConfig.land_battery_frac)
 
 
@@ -112,8 +119,13 @@ async def sitl_battery_reset(port: int, percentage: float = 100.0) -> list[dict[
     return seen
 
 
+@pytest.mark.parametrize("battery_mah", [
+    BATTERY_MAH,
+    pytest.param(EDGE_MAH, marks=pytest.mark.xfail(reason=PROGRESS_BUG, raises=AssertionError,
+                                                   strict=False)),
+])
 def test_arducopter_sitl_returns_on_energy_waits_for_the_swap_and_resumes_where_it_stopped(
-    tmp_path: Path, unused_tcp_port: int
+    tmp_path: Path, unused_tcp_port: int, battery_mah: float
 ) -> None:
     binary = _binary("ARDUPILOT_SITL_BIN", "ArduCopter SITL binary")
     defaults = os.environ.get("ARDUPILOT_SITL_DEFAULTS") or str(
@@ -132,7 +144,7 @@ def test_arducopter_sitl_returns_on_energy_waits_for_the_swap_and_resumes_where_
         _start_in(swarm.group, run, "sitl", [
             str(binary), "--model", "+", "--speedup", str(SPEEDUP), "--defaults", defaults,
             f"-I{instance}", "--home", swarm.home_of(swarm.drones[1]) + ",0",
-            "-P", f"BATT_CAPACITY={BATTERY_MAH:g}",
+            "-P", f"BATT_CAPACITY={battery_mah:g}",
         ])
         wait_until("the SITL's MAVLink port", lambda: not _tcp_free(port), 60.0)
         swarm.start_companion(1)
@@ -168,11 +180,14 @@ def test_arducopter_sitl_returns_on_energy_waits_for_the_swap_and_resumes_where_
         swarm.group.stop_all()
         (tmp_path / "record.json").write_text(json.dumps(record, indent=1, default=str))
     phases = swarm.phases(1)
+    record["phases"] = [(e["t_s"], e["previous"], e["detail"], e["reason"])
+                        for e in swarm.events(1, "phase_change")]
+    (tmp_path / "record.json").write_text(json.dumps(record, indent=1, default=str))
     assert phases == ["takeoff", "patrol", "return", "land", "await_swap",
                       "takeoff", "patrol", "return", "land", "landed"], phases
     after = [r for r in swarm.flight_log(1) if r.get("kind") == "tick"
              and r["wall_s"] > resumed_s and r["patrol_t_s"] is not None]
     assert after and min(r["patrol_t_s"] for r in after) >= tau_break_s - 0.5  # not from 0
-    assert json.loads(progress_file.read_text())["status"] == "finished"
     covered, by_region = coverage(RunLogs(tmp_path, speedup=SPEEDUP))
     assert covered >= 0.995 and by_region["1"] >= 0.995, (covered, by_region)
+    assert json.loads(progress_file.read_text())["status"] == "finished"
