@@ -204,7 +204,7 @@ def sys_status(v: Vehicle, now_s: float) -> MAVLinkMessage:
         health &= ~_M.MAV_SYS_STATUS_SENSOR_BATTERY
     return _M.MAVLink_sys_status_message(
         sensors, sensors, health, 200, int(v.battery_voltage_v() * 1000),
-        int(v.battery_current_a() * 100), round(v.battery_remaining() * 100),
+        int(v.battery_current_a() * 100), remaining_pct(v, "SYS_STATUS"),
         0, 0, 0, 0, 0, 0,
     )
 
@@ -273,13 +273,24 @@ def gps_global_origin(v: Vehicle, now_s: float) -> MAVLinkMessage:
     )
 
 
+def remaining_pct(v: Vehicle, message: str) -> int:
+    """battery_remaining as each autopilot rounds it: ArduPilot truncates (AP_BattMonitor_Backend
+    ::capacity_remaining_pct stores 100 x remaining mAh / capacity into a uint8), PX4 rounds up in
+    SYS_STATUS (streams/SYS_STATUS.hpp: ceilf) and to the nearest in BATTERY_STATUS
+    (streams/BATTERY_STATUS.hpp: roundf)."""
+    pct = 100.0 * v.battery_remaining()
+    if v.personality.name != "px4":
+        return int(pct)
+    return math.ceil(pct) if message == "SYS_STATUS" else round(pct)
+
+
 def battery_status(v: Vehicle, now_s: float) -> MAVLinkMessage:
     cell_mv = int(v.battery_voltage_v() / 4.0 * 1000)
     voltages = [cell_mv] * 4 + [65535] * 6
     return _M.MAVLink_battery_status_message(
         0, _M.MAV_BATTERY_FUNCTION_ALL, _M.MAV_BATTERY_TYPE_LIPO, 2500, voltages,
         int(v.battery_current_a() * 100), int(v.consumed_mah), -1,
-        round(v.battery_remaining() * 100),
+        remaining_pct(v, "BATTERY_STATUS"),
     )
 
 

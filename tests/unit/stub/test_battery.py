@@ -103,12 +103,25 @@ def test_telemetry_reports_the_model_in_mavlink_units(autopilot):
     assert sys_status.current_battery == pytest.approx(v.battery_current_a() * 100, abs=1)  # cA
     assert 27.0 < sys_status.current_battery / 100 < 30.0
     assert sys_status.voltage_battery == pytest.approx(v.battery_voltage_v() * 1000, abs=1)  # mV
-    assert sys_status.battery_remaining == round(v.battery_remaining() * 100)  # %
     assert battery.current_battery == sys_status.current_battery
     assert battery.current_consumed == int(v.consumed_mah)  # mAh
     assert battery.current_consumed == pytest.approx(28.5 * 20 / 3.6, rel=0.1)  # 20 s flown
     assert sum(battery.voltages[:4]) == pytest.approx(sys_status.voltage_battery, abs=4)
-    assert battery.battery_remaining == sys_status.battery_remaining
+
+
+@pytest.mark.parametrize(("autopilot", "sys_status_pct", "battery_status_pct"),
+                         [("ardupilot", 95, 95), ("px4", 96, 96)])
+def test_remaining_percent_rounded_as_each_autopilot_does(
+    autopilot, sys_status_pct, battery_status_pct
+):
+    """ArduPilot truncates (a uint8 of 100 x remaining / capacity), PX4 rounds SYS_STATUS up
+    (ceilf) and BATTERY_STATUS to the nearest (roundf); measured on ArduCopter SITL: the reported
+    % is 0 to 1.04 below the true one."""
+    c, t = _airborne(autopilot)
+    c.vehicle.battery.consumed_mah = 0.0451 * c.vehicle.battery_capacity_mah()  # 95.49 % left
+    assert c.message("SYS_STATUS", t).battery_remaining == sys_status_pct
+    c.vehicle.battery.consumed_mah = 0.0449 * c.vehicle.battery_capacity_mah()  # 95.51 % left
+    assert c.message("BATTERY_STATUS", t).battery_remaining == battery_status_pct
 
 
 def test_ardupilot_battery_reset_when_disarmed_and_when_armed():
