@@ -32,12 +32,20 @@ def test_scripted_flight_flies_a_square_and_lands(tmp_path, autopilot):
     assert f"truth log: {truth}" in result.stdout
     records = [json.loads(line) for line in truth.read_text().splitlines()]
     assert max(-r["down_m"] for r in records) == pytest.approx(5.0, abs=1.0)
-    # the square: about 10 m north and 10 m east at its far corner, and back
-    assert max(r["north_m"] for r in records) == pytest.approx(10.0, abs=1.5)
-    assert max(r["east_m"] for r in records) == pytest.approx(10.0, abs=1.5)
+    # The square is four 5 s legs at 2 m/s, timed, not closed on the position, so it is as
+    # large as the autopilot's velocity response lets it be (docs/stub.md, "Velocity
+    # response"). ArduCopter GUIDED (jerk-limited; 18.3 m in 10 s at 2 m/s, SITL and stub) flies
+    # about 10 m a side and lands 0.4 m from home. PX4 OFFBOARD's velocity PID against the SIH
+    # drag (1.62 m/s after 5 s of a 2 m/s step, SITL 1.66) covers 6.7 m in a leg and carries on
+    # into the next: the far corner is about 8.6 m north and east, and the vehicle lands about
+    # 1.9 m from home (the calibrated model run through the same legs). A stub that ignored
+    # the setpoints would not leave home; an ideal one would fly 10 m and close the square.
+    side_m, off_home_m = (8.6, 1.9) if autopilot == "px4" else (10.1, 0.4)
+    assert max(r["north_m"] for r in records) == pytest.approx(side_m, abs=1.0)
+    assert max(r["east_m"] for r in records) == pytest.approx(side_m, abs=1.0)
     final = records[-1]
     assert final["landed"] and not final["armed"]
-    assert math.hypot(final["north_m"], final["east_m"]) < 2.0
+    assert math.hypot(final["north_m"], final["east_m"]) == pytest.approx(off_home_m, abs=0.8)
 
 
 def test_scripted_flight_bad_out_is_one_line_exit_2(tmp_path):
