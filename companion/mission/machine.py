@@ -229,7 +229,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         and state.phase is not Phase.LAND
     ):
         tick.request(VehicleRequest.LAND)
-        state = replace(state, swap_after_landing=_swap_next(state, tick))
+        state = _energy_landing(state, tick)
         return _enter(state, Phase.LAND, tick, f"critical battery {battery:.0%}")
     if state.phase in (Phase.RETURN, Phase.LAND):
         return state
@@ -237,7 +237,7 @@ def _failsafes(state: MissionState, tick: _Tick, abort: bool, go_home: bool) -> 
         return _go_home(state, tick, "operator return")
     low_energy = _low_energy(state, tick)
     if low_energy is not None:
-        state = replace(state, swap_after_landing=_swap_next(state, tick))
+        state = _energy_landing(state, tick)
         return _go_home(state, tick, low_energy)
     own = inputs.own
     if config.keep_in is not None and own is not None:
@@ -280,15 +280,19 @@ def _low_energy(state: MissionState, tick: _Tick) -> str | None:
             f"with the {100 * config.reserve_frac:.0f} % reserve")
 
 
-def _swap_next(state: MissionState, tick: _Tick) -> bool:
+def _energy_landing(state: MissionState, tick: _Tick) -> MissionState:
     """An energy landing waits for a swap: unless the config says not, or the patrol is done
-    (its end reached, or only the transit home after the coverage part is left)."""
+    (its end reached, or only the transit home after the coverage part is left: then the patrol
+    counts as finished, on disk and on the bus, and nothing is left to resume)."""
     config, clock = tick.config, state.patrol_clock
-    if not config.await_swap or state.patrol_done:
-        return False
-    if config.coverage_end_s is not None and clock is not None:
-        return clock.tau_s(tick.t_s) < config.coverage_end_s
-    return True
+    covered = (
+        config.coverage_end_s is not None
+        and clock is not None
+        and clock.tau_s(tick.t_s) >= config.coverage_end_s
+    )
+    if covered and not state.patrol_done:
+        state = replace(state, patrol_done=True)
+    return replace(state, swap_after_landing=config.await_swap and not state.patrol_done)
 
 
 def _grounded(state: MissionState) -> Phase:

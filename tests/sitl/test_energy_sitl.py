@@ -45,12 +45,6 @@ pytestmark = [pytest.mark.sitl, pytest.mark.integration, pytest.mark.slow,
 
 BATTERY_MAH = 1250.0  # BATT_CAPACITY at boot: at ~28 A 2 min 41 s; the mission needs ~3 min
 EDGE_MAH = 1150.0  # the stub test's pack: on the SITL the second sortie ends after the coverage
-PROGRESS_BUG = (
-    "companion bug: a low-energy return after the coverage part (tau >= coverage_end_s) ends "
-    "`landed` (machine._swap_next: nothing to resume) but Ticker.progress keys `finished` on "
-    "patrol_done only, so progress_drone1.json stays `flying` at tau 75.9 of 90.5 s, "
-    "DroneState.patrol.done is false, and a restarted companion restores it into await_swap"
-)
 LAND_BATTERY_FRAC = 0.12  # the companion's critical level (MissionConfig.land_battery_frac)
 
 
@@ -121,8 +115,7 @@ async def sitl_battery_reset(port: int, percentage: float = 100.0) -> list[dict[
 
 @pytest.mark.parametrize("battery_mah", [
     BATTERY_MAH,
-    pytest.param(EDGE_MAH, marks=pytest.mark.xfail(reason=PROGRESS_BUG, raises=AssertionError,
-                                                   strict=False)),
+    EDGE_MAH,  # a second low-energy return after the coverage part: finished, nothing to resume
 ])
 def test_arducopter_sitl_returns_on_energy_waits_for_the_swap_and_resumes_where_it_stopped(
     tmp_path: Path, unused_tcp_port: int, battery_mah: float

@@ -163,5 +163,13 @@ def test_without_await_swap_an_energy_landing_ends_the_mission() -> None:
 def test_an_energy_return_after_the_coverage_part_needs_no_swap() -> None:
     runner, tau_s = energy_return(MissionConfig(drone_id=1, coverage_end_s=8.0))
     assert tau_s > 8.0  # only the transit home was left
+    assert runner.state.patrol_done  # finished on disk and on the bus: nothing to resume
     land_home(runner)
     assert runner.phase is Phase.LANDED
+
+
+def test_an_energy_return_before_the_coverage_end_leaves_the_patrol_unfinished() -> None:
+    runner, tau_s = energy_return(MissionConfig(drone_id=1, coverage_end_s=30.0))
+    assert tau_s < 30.0 and not runner.state.patrol_done
+    land_home(runner)
+    assert runner.phase is Phase.AWAIT_SWAP
