@@ -29,7 +29,7 @@ SIMULATE_TIMEOUT_S = 900.0
 
 def simulate(autopilot: str, out: Path) -> Path:
     run = out / autopilot
-    cmd = [sys.executable, "-m", "groundstation", "simulate", "--autopilot", autopilot,
+    cmd = [sys.executable, "-m", "groundstation.cli", "simulate", "--autopilot", autopilot,
            "--out", str(run), "--force"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=SIMULATE_TIMEOUT_S,
                           check=False)
