@@ -4,7 +4,7 @@
     groundstation start --mission paper --at 1786000000
     groundstation abort plan/                  # land where you are
     groundstation return plan/ --drone 2       # drone 2 flies home and lands
-    groundstation resume plan/ --drone 2       # drone 2 takes it back from a pilot, or flies on after a battery swap
+    groundstation resume plan/ --drone 2       # back from a pilot, or on after a battery swap
 
 Each command is published on the mission's broadcast key `sar/<m>/cmd` (or, with `--drone`, on
 `sar/<m>/drone/<id>/cmd`), `--repeat` times `--interval` seconds apart: zenoh delivers only to
