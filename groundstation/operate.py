@@ -191,7 +191,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         (CommandKind.ABORT, "stop the mission: every drone lands where it is"),
         (CommandKind.RETURN, "stop the mission: every drone flies home and lands"),
         (CommandKind.RESUME, "hand a drone back to its companion after a pilot (or a spent "
-         "failsafe) took it: the companion takes control and goes on with its mission"),
+         "failsafe) took it, or after its battery was swapped (await_swap): the companion "
+         "takes control and goes on with its mission where it broke off"),
     ):
         q = subparsers.add_parser(kind.value, help=text, description=text + ".")
         _common(q)
