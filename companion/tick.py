@@ -130,6 +130,11 @@ class Ticker:
             self.mission_config = dataclasses.replace(
                 self.mission_config, coverage_end_s=self.entry.patrol_window_s[1]
             )
+        if self.entry.sorties and not self.mission_config.sortie_ends_s:
+            self.mission_config = dataclasses.replace(
+                self.mission_config,
+                sortie_ends_s=tuple(s.patrol_to_s for s in self.entry.sorties[:-1]),
+            )
         self.controller = Controller(ControllerParams(sigma_ca_m=plan.parameters.sigma_ca_m))
         self.detector: Detector = detector or NoDetector()
         self.ownership_config = OwnershipConfig(

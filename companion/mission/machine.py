@@ -414,6 +414,10 @@ def _patrol(state: MissionState, tick: _Tick) -> _Result:
         state = replace(state, patrol_clock=clock)
         tick.log("patrol", f"patrol runs from tau = {clock.tau_paused_s:.1f} s")
     tau_s = clock.tau_s(tick.t_s)
+    ended = [e for e in config.sortie_ends_s if clock.tau_paused_s < e <= tau_s]
+    if ended:  # the plan's sortie is flown: home for a new battery (`_energy_landing`)
+        state = _energy_landing(state, tick)
+        return _go_home_now(state, tick, f"planned sortie ends at tau = {ended[0]:.1f} s")
     if tau_s >= patrol.end_time_s:
         pending = _next_pending(state, own)
         if pending is not None:

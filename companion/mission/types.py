@@ -83,6 +83,8 @@ class MissionConfig:
     await_swap: bool = True  # an energy landing waits for a swap (False: landed, as before)
     coverage_end_s: float | None = None  # tau where the coverage part ends (the plan's
     # patrol_window_s): an energy return after it has only the transit home left, no swap
+    sortie_ends_s: tuple[float, ...] = ()  # taus where a planned sortie ends (the plan's
+    # `sorties`, all but the last): the drone flies home there and waits for a swap
     keep_in: PolygonArea | None = None
     keep_in_margin_m: float = 0.0  # breach when further than this outside keep_in
     link_resume_s: float = 30.0  # link back within this: resume; later: return

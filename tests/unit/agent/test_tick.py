@@ -141,3 +141,18 @@ def test_a_mission_without_a_home_waits(plan: Plan, tmp_path: Path) -> None:
     v = moved(on_launch_pad(plan), home=None)
     out = step(t, v, 0.0)
     assert out.phase is Phase.WAIT and out.refused is None and not out.take_control
+
+
+def test_the_plans_sorties_become_the_missions_breaks(plan: Plan) -> None:
+    from swarmcore.plan import EnergyEstimate, Sortie
+
+    traj = plan.drone(1).trajectory
+    mid_s = (traj.start_time_s + traj.end_time_s) / 2.0
+    estimate = EnergyEstimate(flight_time_s=100.0, charge_mah=1000.0, battery_share=0.3,
+                              fits=True)
+    sorties = [Sortie(patrol_from_s=traj.start_time_s, patrol_to_s=mid_s, energy=estimate),
+               Sortie(patrol_from_s=mid_s, patrol_to_s=traj.end_time_s, energy=estimate)]
+    split = plan.model_copy(update={"drones": {
+        **plan.drones, 1: plan.drone(1).model_copy(update={"sorties": sorties})}})
+    assert ticker(split).mission_config.sortie_ends_s == (mid_s,)  # the last one is the end
+    assert ticker(plan).mission_config.sortie_ends_s == ()

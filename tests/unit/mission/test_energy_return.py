@@ -173,3 +173,34 @@ def test_an_energy_return_before_the_coverage_end_leaves_the_patrol_unfinished()
     assert tau_s < 30.0 and not runner.state.patrol_done
     land_home(runner)
     assert runner.phase is Phase.AWAIT_SWAP
+
+
+def test_a_planned_sortie_ends_at_its_break_and_the_next_flies_on_from_there() -> None:
+    """`groundstation plan --fit-battery sorties`: home at the planned break, whatever the
+    battery says; after the swap and RESUME the patrol goes on from the break, once."""
+    runner = patrolling(MissionConfig(drone_id=1, sortie_ends_s=(12.0,)), at_tau_s=11.5)
+    assert runner.phase is Phase.PATROL
+    for _ in range(20):
+        clock = runner.state.patrol_clock
+        assert clock is not None
+        (x, y, z, _), _ = PATROL.sample(clock.tau_s(runner.t_s + 0.1))
+        runner.tick(own=own(x, y, z), battery_frac=0.9)
+        if runner.phase is not Phase.PATROL:
+            break
+    assert runner.phase is Phase.RETURN
+    assert runner.state.reason == "planned sortie ends at tau = 12.0 s"
+    tau_s = runner.state.patrol_clock.tau_paused_s  # type: ignore[union-attr]
+    assert 12.0 <= tau_s < 12.2
+    land_home(runner, battery=0.6)
+    assert runner.phase is Phase.AWAIT_SWAP
+    runner.tick(own=own(0.5, 0.0, 0.0), vehicle=ON_GROUND, battery_frac=1.0, commands=(RESUME,))
+    runner.tick(own=own(0.5, 0.0, ALT_M), battery_frac=1.0)
+    (x, y, z, _), _ = PATROL.sample(tau_s)
+    for _ in range(60):  # rejoined at the break, the clock runs past it: no second return
+        clock = runner.state.patrol_clock
+        assert clock is not None
+        if clock.running:
+            (x, y, z, _), _ = PATROL.sample(clock.tau_s(runner.t_s + 0.1))
+        runner.tick(own=own(x, y, z), battery_frac=1.0)
+        assert runner.phase is Phase.PATROL
+    assert runner.state.patrol_clock.tau_s(runner.t_s) > tau_s + 0.5  # type: ignore[union-attr]
