@@ -8,25 +8,14 @@ import pytest
 from sim_vehicle_stub.battery import BatteryModel, BatteryPack, FlightLoad, cell_open_circuit_v
 from sim_vehicle_stub.vehicle import StubConfig, VehicleCore
 from swarmcore.geodesy import GeoPoint
-from swarmcore.mavlink import MAVLinkMessage, mavlink2, new_codec
+from swarmcore.mavlink import mavlink2
+from tests.unit.stub.gcs import command
 
 M = mavlink2
-_GCS = new_codec(255, 190)
-_PARSER = new_codec(0, 0)
 BATTERY_RESET = 42651
 HOVER = FlightLoad(armed=True, on_ground=False)
 
 
-def wire(msg: MAVLinkMessage) -> MAVLinkMessage:
-    (parsed,) = _PARSER.parse_buffer(msg.pack(_GCS))
-    return parsed
-
-
-def command(c: VehicleCore, now_s: float, cmd: int, *p: float) -> int:
-    args = [*p, *[0.0] * (7 - len(p))]
-    replies = c.handle(wire(M.MAVLink_command_long_message(1, 1, cmd, 0, *args)), now_s)
-    (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
-    return int(ack.result)
 
 
 def run(c: VehicleCore, start_s: float, end_s: float, dt_s: float = 0.1) -> float:

@@ -7,25 +7,14 @@ import pytest
 
 from sim_vehicle_stub.vehicle import StubConfig, VehicleCore
 from swarmcore.geodesy import GeoPoint
-from swarmcore.mavlink import MAVLinkMessage, mavlink2, new_codec
+from swarmcore.mavlink import mavlink2
+from tests.unit.stub.gcs import command, wire
 
 M = mavlink2
-_GCS = new_codec(255, 190)
-_PARSER = new_codec(0, 0)
 RATE_HZ = 10.0
 TOLERANCE = 0.15
 
 
-def wire(msg: MAVLinkMessage) -> MAVLinkMessage:
-    (parsed,) = _PARSER.parse_buffer(msg.pack(_GCS))
-    return parsed
-
-
-def command(c: VehicleCore, now_s: float, cmd: int, *p: float) -> int:
-    args = [*p, *[0.0] * (7 - len(p))]
-    replies = c.handle(wire(M.MAVLink_command_long_message(1, 1, cmd, 0, *args)), now_s)
-    (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
-    return int(ack.result)
 
 
 def velocity(c: VehicleCore, now_s: float, vn: float, ve: float, vd: float) -> None:

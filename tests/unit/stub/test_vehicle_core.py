@@ -12,30 +12,17 @@ import pytest
 from sim_vehicle_stub.personality import px4_custom_mode
 from sim_vehicle_stub.vehicle import StubConfig, VehicleCore
 from swarmcore.geodesy import GeoPoint
-from swarmcore.mavlink import MAVLinkMessage, mavlink2, new_codec
+from swarmcore.mavlink import mavlink2
+from tests.unit.stub.gcs import command, wire
 
 M = mavlink2
-_GCS = new_codec(255, 190)
-_PARSER = new_codec(0, 0)
 
-
-def wire(msg: MAVLinkMessage) -> MAVLinkMessage:
-    """The message as it arrives: packed by a GCS (255/190) and parsed again."""
-    (parsed,) = _PARSER.parse_buffer(msg.pack(_GCS))
-    return parsed
 
 
 def core(autopilot: str = "px4", **params: float) -> VehicleCore:
     return VehicleCore(StubConfig(home=GeoPoint(42.0, 12.0, 0.0), autopilot=autopilot,
                                   ready_after_s=0.0, params=params), now_s=0.0)
 
-
-def command(c: VehicleCore, now_s: float, cmd: int, *p: float, confirmation: int = 0) -> int:
-    args = [*p, *[0.0] * (7 - len(p))]
-    replies = c.handle(wire(M.MAVLink_command_long_message(1, 1, cmd, confirmation, *args)),
-                       now_s)
-    (ack,) = [r for r in replies if r.get_type() == "COMMAND_ACK"]
-    return int(ack.result)
 
 
 def velocity(c: VehicleCore, now_s: float, vn: float, ve: float, vd: float) -> None:
