@@ -8,7 +8,8 @@ Each reason is one line. The checks, on this drone's entry (a plan that carries 
 still be wrong: a planner bug, a plan made for another vehicle or site):
 
 - finite numbers only: a NaN or an infinity anywhere in the plan refuses it (the plan's models
-  refuse them on load; a plan built in code may skip that), and no other check runs;
+  refuse them on load; a plan built in code may skip that), and no other check runs; the same
+  for knot times that do not increase or a negative knot speed;
 - heights: every trajectory knot within the entry's `altitude_band_m` and at least
   `MIN_PATROL_HEIGHT_M` above the launch point (the plan's heights are above it, see
   `swarmcore.plan`; z is linear between knots, so the knots bound the whole trajectory);
@@ -75,6 +76,9 @@ def check_plan(
         entry = plan.drone(sysid)
     except PlanError as exc:
         return [str(exc)]
+    broken = _broken_knots(_knots(entry))
+    if broken is not None:
+        return [broken]
     return [
         *_check_heights(entry),
         *_check_speeds(plan, entry, envelope),
@@ -111,6 +115,19 @@ def _first_non_finite(value: Any, path: str) -> str | None:
 def _knots(entry: DronePlan) -> np.ndarray:
     """The trajectory's knots as an (n, 6) array: t, x, y, z, psi, speed."""
     return np.asarray(entry.trajectory.knots, dtype=float).reshape(-1, 6)
+
+
+def _broken_knots(knots: np.ndarray) -> str | None:
+    """Why the knots are no trajectory (times not increasing, a negative speed), or None: what
+    the plan's model refuses on load, checked again here since nothing else holds without it."""
+    late = np.flatnonzero(np.diff(knots[:, 0]) <= 0.0)
+    if len(late):
+        i = int(late[0]) + 1
+        return f"trajectory knot {i}: time {knots[i, 0]:.3f} s does not increase"
+    negative = np.flatnonzero(knots[:, 5] < 0.0)
+    if len(negative):
+        return f"trajectory knot {int(negative[0])}: negative speed {knots[negative[0], 5]:.1f} m/s"
+    return None
 
 
 def _part(entry: DronePlan, t_s: float) -> str:

@@ -108,6 +108,17 @@ def test_a_non_finite_number_anywhere_refuses_the_plan(plan: Plan, where: str) -
     assert check_plan(altered, 1, DEFAULT_ENVELOPE) == [f"{path} is not a finite number"]
 
 
+def test_knots_out_of_order_or_with_a_negative_speed_are_refused(plan: Plan) -> None:
+    late = knots(plan)
+    late[4] = (late[3][0], *late[4][1:])
+    assert check_plan(with_knots(plan, late), 1, DEFAULT_ENVELOPE) == [
+        f"trajectory knot 4: time {late[3][0]:.3f} s does not increase"]
+    backwards = knots(plan)
+    backwards[2] = (*backwards[2][:5], -1.0)
+    assert check_plan(with_knots(plan, backwards), 1, DEFAULT_ENVELOPE) == [
+        "trajectory knot 2: negative speed -1.0 m/s"]
+
+
 def test_cruise_speed_above_the_envelope(plan: Plan) -> None:
     params = plan.parameters.model_copy(update={"cruise_speed_m_s": 9.0})
     reasons = check_plan(plan.model_copy(update={"parameters": params}), 1, DEFAULT_ENVELOPE)
