@@ -249,3 +249,34 @@ def test_the_unit_is_sandboxed(tmp_path: Path) -> None:
         pytest.skip(f"this systemd-analyze has no offline security check: {result.stderr[:200]}")
     assert found is not None, result.stdout + result.stderr
     assert float(found.group(1)) <= MAX_EXPOSURE, result.stdout
+
+
+def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Path) -> None:
+    """The README's `install` commands run for real, in their order, under umask 000, their
+    destinations moved under tmp_path (owners dropped: the test need not run as root); the key
+    comes in on stdin as in the README's pipe. Only the directories a Debian system has exist
+    beforehand, so a directory the steps forget to make fails it."""
+    tool = shutil.which("install")
+    if tool is None:
+        pytest.skip("no install(1) here")
+    root = tmp_path / "root"
+    for system_dir in ("etc/systemd/system", "var/log"):  # what a Debian system has already
+        (root / system_dir).mkdir(parents=True)
+    repo = DEPLOY.parent
+    key = b"00" * 32 + b"\n"
+    for argv in _readme_commands():
+        if argv[0] != "install":
+            continue
+        words, args = iter(argv[1:]), []
+        for word in words:
+            if word in ("-o", "-g"):
+                next(words)
+            elif word.startswith("/") and word != "/dev/stdin":
+                args.append(str(root / word.lstrip("/")))
+            else:
+                args.append(word)
+        subprocess.run(["sh", "-c", 'umask 000 && exec "$@"', "sh", tool, *args], cwd=repo,
+                       input=key, check=True, timeout=30)
+    for path, (_, _, mode) in _table().items():
+        assert (root / path.lstrip("/")).stat().st_mode & 0o7777 == mode, path
+    assert (root / "etc/sar/mavlink.key").read_bytes() == key
