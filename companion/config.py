@@ -115,19 +115,13 @@ class AgentConfig(BaseModel):
         return self.state_dir if self.state_dir is not None else self.log_dir / "state"
 
     def signing_key(self) -> bytes | None:
+        """The MAVLink signing key; ConfigError if the file is unreadable, malformed or open to
+        group or others (swarmcore.mavlink.read_signing_key_file)."""
+        from swarmcore.mavlink.signing import read_signing_key_file
+
         if self.signing_key_file is None:
             return None
-        try:
-            text = self.signing_key_file.read_text().strip()
-        except OSError as exc:
-            raise ConfigError(f"cannot read signing key {self.signing_key_file}: {exc}") from None
-        try:
-            key = bytes.fromhex(text)
-        except ValueError:
-            raise ConfigError(f"signing key {self.signing_key_file} is not hex") from None
-        if len(key) != 32:
-            raise ConfigError(f"signing key {self.signing_key_file} is {len(key)} bytes, not 32")
-        return key
+        return read_signing_key_file(self.signing_key_file)
 
 
 def _set_path(data: dict[str, Any], dotted: str, value: Any) -> None:

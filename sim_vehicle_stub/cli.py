@@ -1,14 +1,16 @@
 """The `sim_vehicle_stub` command line.
 
     sim_vehicle_stub --sysid 1 --autopilot px4 --link udpout:127.0.0.1:14540 --home 42.0,12.0,0
-                     [--speedup K] [--signing-key HEX] [--truth-log PATH] [--ready-after-s S]
+                     [--speedup K] [--signing-key-file FILE | --signing-key HEX]
+                     [--truth-log PATH] [--ready-after-s S]
                      [--prearm-after-s S]
                      [--offboard-loss-s S] [--px4-set-mode-double-ack] [--guided-timeout-s S]
                      [--battery-mah MAH]
                      [--wind-speed-m-s V --wind-seed N] [--gps-noise-m SIGMA --gps-seed N]
                      [--param NAME=VALUE ...]
 
-Bad arguments: one line on stderr and exit status 2, before anything is created.
+Bad arguments: one line on stderr and exit status 2, before anything is created (a signing key
+file open to group or others is one: `chmod 600 FILE`).
 SIGINT/SIGTERM stop the vehicle cleanly (exit 0); the truth log is flushed line by line.
 """
 
@@ -32,7 +34,7 @@ from swarmcore.errors import ConfigError, LinkError
 from swarmcore.geodesy import parse_lat_lon_alt
 from swarmcore.linkspec import parse_link
 from swarmcore.logsetup import configure_logging
-from swarmcore.mavlink import parse_signing_key
+from swarmcore.mavlink import parse_signing_key, read_signing_key_file
 
 PROG = "sim_vehicle_stub"
 MAX_SPEEDUP = 1000.0
@@ -76,7 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--home", default="42.0,12.0,0",
                    help="LAT,LON[,ALT_AMSL] (deg, deg, m above mean sea level): the boot point")
     p.add_argument("--speedup", type=_positive, default=1.0, help="simulated time per wall time")
-    p.add_argument("--signing-key", default=None, help="64 hex digits: MAVLink 2 signing on")
+    key = p.add_mutually_exclusive_group()
+    key.add_argument("--signing-key-file", type=Path, default=None,
+                     help="a file of 64 hex digits, mode 0600: MAVLink 2 signing on")
+    key.add_argument("--signing-key", default=None,
+                     help="64 hex digits: MAVLink 2 signing on (tests; a file keeps it out of ps)")
     p.add_argument("--truth-log", type=Path, default=None, help="JSON-lines truth log path")
     p.add_argument("--truth-rate-hz", type=_positive, default=10.0)
     p.add_argument("--ready-after-s", type=_non_negative, default=None,
@@ -116,7 +122,11 @@ def config_from_args(args: argparse.Namespace) -> tuple[StubConfig, RunOptions]:
     home = parse_lat_lon_alt(args.home)
     if args.speedup > MAX_SPEEDUP:
         raise ConfigError(f"--speedup {args.speedup} is above {MAX_SPEEDUP:g}")
-    key = parse_signing_key(args.signing_key) if args.signing_key is not None else None
+    key = None
+    if args.signing_key_file is not None:
+        key = read_signing_key_file(args.signing_key_file)
+    elif args.signing_key is not None:
+        key = parse_signing_key(args.signing_key)
     params: dict[str, float] = {}
     personality = PERSONALITIES[args.autopilot]
     names = {spec.name for spec in personality.params}

@@ -120,10 +120,11 @@ async def run_stub(config: StubConfig, options: RunOptions, stop: asyncio.Event)
         stats = transport.stats
         _log.info(
             "stopped: rx %d frames, %d bad (crc %d, signature %d, garbage %d, other %d, "
-            "unknown id %d), %d for another system, %d setpoints refused",
+            "unknown id %d; replayed %d of the signature ones), %d for another system, "
+            "%d setpoints refused",
             stats.frames_rx, stats.bad_frames, stats.bad_crc, stats.bad_signature,
-            stats.bad_prefix, stats.bad_other, stats.unknown_msgid, core.counters.wrong_target,
-            core.counters.setpoints_refused,
+            stats.bad_prefix, stats.bad_other, stats.unknown_msgid, stats.replayed,
+            core.counters.wrong_target, core.counters.setpoints_refused,
         )
         wall_s = max(1e-9, time.monotonic() - wall_start_s)
         c = core.counters

@@ -10,8 +10,12 @@ from swarmcore.mavlink.codec import MAVLinkMessage, encoder, mavlink2, new_codec
 from swarmcore.mavlink.signing import (
     ARDUPILOT_UNSIGNED_ALLOWED,
     PX4_UNSIGNED_ALLOWED,
+    ReplayTable,
     SigningConfig,
+    VerifyingCodec,
     parse_signing_key,
+    read_signing_key_file,
+    signature_ok,
     signing_timestamp_now,
 )
 from swarmcore.mavlink.transport import (
@@ -34,11 +38,15 @@ __all__ = [
     "MavlinkTransport",
     "Peer",
     "Received",
+    "ReplayTable",
     "SigningConfig",
     "TapCallback",
+    "VerifyingCodec",
     "encoder",
     "mavlink2",
     "new_codec",
     "parse_signing_key",
+    "read_signing_key_file",
+    "signature_ok",
     "signing_timestamp_now",
 ]

@@ -4,14 +4,16 @@
 with its bad-input counting, belong together.)
 
 One `MavlinkTransport` owns one link (a `swarmcore.linkspec.LinkSpec`). It packs and parses with
-pymavlink's generated codec (one codec per remote peer, so sequence numbers, parser state and
-signing streams are per peer), delivers every good inbound message with the peer it came from,
+pymavlink's generated codec (one codec per remote peer, so sequence numbers and parser state are
+per peer; the signing replay table is one per link), delivers every good inbound message with the
+peer it came from,
 and counts bad input (garbage bytes, CRC errors, bad signatures, unknown ids) without ever raising
 out of the receive path; those are logged at most once per few seconds.
 
 Link kinds (`parse_link` strings):
     udpin:HOST:PORT   bind HOST:PORT; knows every peer it has heard; `send(msg)` answers the peer
-                      that spoke last (nothing is sent before anyone spoke, as in pymavlink)
+                      that spoke last (nothing is sent before anyone spoke, as in pymavlink);
+                      with signing required, the peer that last sent a correctly signed frame
     udpout:HOST:PORT  send to HOST:PORT first (PX4 SITL style); replies from anywhere are received
     tcp:HOST:PORT     connect to a TCP server (LinkError if nobody listens)
     tcpin:HOST:PORT   a TCP server; `send(msg)` goes to every connected client
@@ -32,7 +34,12 @@ Usage:
 
 Signing: pass `signing=SigningConfig(key=..., require_signed=True)`; outgoing frames are signed
 with strictly increasing 48-bit timestamps, inbound unsigned or wrongly signed frames are dropped
-(counted in `stats.bad_signature`) unless their id is in `SigningConfig.allow_unsigned`.
+(counted in `stats.bad_signature`) unless their id is in `SigningConfig.allow_unsigned`. Inbound
+signed frames: the signature is checked first, then the timestamp against the link's one replay
+table (`swarmcore.mavlink.signing.ReplayTable`): a frame replayed from any source port, or an old
+one, is dropped (also counted in `stats.replayed`), and a forged frame stores nothing. Only a
+correctly signed frame moves the udpin/tcpin reply peer (unsigned allow-listed frames are
+delivered but do not).
 
 Tap: `tap(direction, data, wall_time_s)` is called with "tx" and every frame sent and with "rx"
 and every chunk received (a datagram, or what a stream read returned), before parsing. Use it to
@@ -56,8 +63,14 @@ from typing import Literal
 from swarmcore.errors import LinkError
 from swarmcore.linkspec import LinkSpec
 from swarmcore.logsetup import RateLimitedLog
-from swarmcore.mavlink.codec import MAVLinkMessage, mavlink2, new_codec
-from swarmcore.mavlink.signing import SigningClock, SigningConfig, signing_timestamp_now
+from swarmcore.mavlink.codec import MAVLinkMessage, mavlink2
+from swarmcore.mavlink.signing import (
+    ReplayTable,
+    SigningClock,
+    SigningConfig,
+    VerifyingCodec,
+    signing_timestamp_now,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -98,6 +111,8 @@ class LinkStats:
     unknown_ids: Counter[int] = field(default_factory=Counter)  # by real message id
     queue_dropped: int = 0
     send_errors: int = 0
+    # signed right, but a timestamp already seen or too old (dropped unless allow-listed)
+    replayed: int = 0
 
     @property
     def bad_frames(self) -> int:
@@ -138,6 +153,7 @@ class MavlinkTransport:
         self._codecs: dict[Peer, mavlink2.MAVLink] = {}
         self._last_peer: Peer | None = None
         self._sign_clock = SigningClock()
+        self._replay = ReplayTable()
         self._badlog = RateLimitedLog(_log, period_s=5.0)
         self._closed = False
         self._opened = False
@@ -390,7 +406,7 @@ class MavlinkTransport:
                 if old != self._last_peer and old not in self._streams:
                     del self._codecs[old]
                     break
-        codec = new_codec(self.system_id, self.component_id)
+        codec = VerifyingCodec(self.system_id, self.component_id, self._replay)
         signing = self.signing
         if signing is not None:
             codec.signing.secret_key = signing.key
@@ -413,6 +429,7 @@ class MavlinkTransport:
         self.stats.bytes_rx += len(data)
         self._call_tap("rx", data)
         codec = self._codec_for(peer)
+        replays_before = self._replay.replays_refused
         try:
             messages = codec.parse_buffer(data) or []
         except Exception as exc:  # pymavlink's robust parser should not raise; be sure anyway
@@ -428,7 +445,7 @@ class MavlinkTransport:
             codec.expected_length = mavlink2.HEADER_LEN_V1 + 2
             self.stats.bad_other += 1
             self._badlog.warning("trunc", time.monotonic(), "truncated frame from %s", peer)
-        delivered = False
+        steers = False
         for msg in messages:
             if isinstance(msg, mavlink2.MAVLink_bad_data):
                 self._count_bad(msg, peer)
@@ -436,10 +453,19 @@ class MavlinkTransport:
                 self._count_unknown(msg, peer)
             else:
                 self.stats.frames_rx += 1
-                delivered = True
+                steers = steers or self._authenticated(msg)
                 self._put(Received(msg, peer, now_wall_s))
-        if delivered and self.spec.kind in ("udpin", "tcpin"):
+        self.stats.replayed += self._replay.replays_refused - replays_before
+        if steers and self.spec.kind in ("udpin", "tcpin"):
             self._last_peer = peer
+
+    def _authenticated(self, msg: MAVLinkMessage) -> bool:
+        """May this delivered message move the reply peer? With signing required: only if signed
+        (and so checked); an unsigned allow-listed frame is delivered but steers nothing."""
+        signing = self.signing
+        if signing is None or not signing.require_signed:
+            return True
+        return bool(msg.get_signed())
 
     def _count_unknown(self, msg: MAVLinkMessage, peer: Peer) -> None:
         """A well-formed frame of a message our dialect lacks (newer PX4 sends some): counted

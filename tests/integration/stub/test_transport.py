@@ -274,3 +274,145 @@ async def test_tx_tap_and_signing_timestamps_increase(unused_udp_port: int) -> N
         sent = [b for d, b, _ in taps if d == "tx"]
         assert len(sent) == 20 and all(b[0] == 0xFD for b in sent)
         assert server.stats.bad_signature == 0 and server.stats.frames_rx == 20
+
+
+# ----------------------------------------------------------------- signing, hardened
+# (captured frames replayed or forged over real sockets; docs/stub.md, "Signing")
+
+TIMESTAMP_NEAR_MAX = (1 << 48) - 2
+
+
+def arm_command() -> mavlink2.MAVLink_command_long_message:
+    return mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+
+
+async def types_until(link: MavlinkTransport, msg_type: str) -> list[str]:
+    """The types of every message received up to and including the next `msg_type`."""
+    seen: list[str] = []
+    async with asyncio.timeout(2.0):
+        while not seen or seen[-1] != msg_type:
+            seen.append((await link.recv()).msg.get_type())
+    return seen
+
+
+async def until_received(link: MavlinkTransport, bytes_rx: int) -> None:
+    """Until `link` has taken in `bytes_rx` bytes in all (bounded: 2 s)."""
+    for _ in range(200):
+        if link.stats.bytes_rx >= bytes_rx:
+            return
+        await asyncio.sleep(0.01)
+    pytest.fail(f"only {link.stats.bytes_rx} of {bytes_rx} bytes arrived")
+
+
+def forged(frame: bytes, timestamp: int) -> bytes:
+    """`frame` (signed) with another timestamp: its signature no longer matches."""
+    out = bytearray(frame)
+    out[-12:-6] = timestamp.to_bytes(6, "little")
+    return bytes(out)
+
+
+async def test_signed_frame_replayed_from_another_port_is_refused_and_steers_nothing(
+    unused_udp_port: int,
+) -> None:
+    port = unused_udp_port
+    sent: list[bytes] = []
+    async with (
+        MavlinkTransport(parse_link(f"udpin:127.0.0.1:{port}"), system_id=1, component_id=1,
+                         signing=SigningConfig(key=KEY)) as vehicle,
+        MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=255,
+                         component_id=190, signing=SigningConfig(key=KEY),
+                         tap=lambda d, b, _t: sent.append(b) if d == "tx" else None) as gcs,
+        MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=250,
+                         component_id=190) as attacker,
+    ):
+        gcs.send(arm_command())
+        assert (await recv_type(vehicle, "COMMAND_LONG")).peer == gcs.local_address
+        assert attacker._udp is not None
+        before = vehicle.stats.bytes_rx
+        attacker._udp.sendto(sent[-1], ("127.0.0.1", port))  # the captured frame, replayed
+        await until_received(vehicle, before + len(sent[-1]))
+        gcs.send(heartbeat())
+        assert await types_until(vehicle, "HEARTBEAT") == ["HEARTBEAT"]
+        assert vehicle.stats.bad_signature == 1 and vehicle.stats.replayed == 1
+        # udpin still answers the ground station, never the replaying port
+        assert vehicle.last_peer == gcs.local_address
+        vehicle.send(heartbeat())
+        await recv_type(gcs, "HEARTBEAT")
+        assert attacker.recv_nowait() is None
+
+
+async def test_signed_frame_replayed_over_another_tcp_connection_is_refused(
+    unused_tcp_port: int,
+) -> None:
+    port = unused_tcp_port
+    sent: list[bytes] = []
+    async with (
+        MavlinkTransport(parse_link(f"tcpin:127.0.0.1:{port}"), system_id=1, component_id=1,
+                         signing=SigningConfig(key=KEY)) as vehicle,
+        MavlinkTransport(parse_link(f"tcp:127.0.0.1:{port}"), system_id=255, component_id=190,
+                         signing=SigningConfig(key=KEY),
+                         tap=lambda d, b, _t: sent.append(b) if d == "tx" else None) as gcs,
+    ):
+        gcs.send(arm_command())
+        await recv_type(vehicle, "COMMAND_LONG")
+        _reader, writer = await asyncio.open_connection("127.0.0.1", port)
+        try:
+            before = vehicle.stats.bytes_rx
+            writer.write(sent[-1])
+            await writer.drain()
+            await until_received(vehicle, before + len(sent[-1]))
+            gcs.send(heartbeat())
+            assert await types_until(vehicle, "HEARTBEAT") == ["HEARTBEAT"]
+            assert vehicle.stats.replayed == 1
+        finally:
+            writer.close()
+            await writer.wait_closed()
+
+
+async def test_timestamp_poisoning_frame_then_genuine_signed_frames_keep_flowing(
+    unused_udp_port: int,
+) -> None:
+    port = unused_udp_port
+    sent: list[bytes] = []
+    async with (
+        MavlinkTransport(parse_link(f"udpin:127.0.0.1:{port}"), system_id=1, component_id=1,
+                         signing=SigningConfig(key=KEY)) as vehicle,
+        MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=255,
+                         component_id=190, signing=SigningConfig(key=KEY),
+                         tap=lambda d, b, _t: sent.append(b) if d == "tx" else None) as gcs,
+    ):
+        gcs.send(heartbeat())
+        await recv_type(vehicle, "HEARTBEAT")
+        # one forged frame in the ground station's own stream, from its own source port
+        assert gcs._udp is not None
+        gcs._udp.sendto(forged(sent[-1], TIMESTAMP_NEAR_MAX), ("127.0.0.1", port))
+        for _ in range(10):
+            gcs.send(arm_command())
+        for _ in range(10):
+            rx = await recv_type(vehicle, "COMMAND_LONG")
+            assert rx.msg.get_signed()
+        assert vehicle.stats.bad_signature == 1 and vehicle.stats.replayed == 0
+
+
+async def test_unsigned_allow_listed_heartbeat_does_not_move_the_udpin_reply_peer(
+    unused_udp_port: int,
+) -> None:
+    port = unused_udp_port
+    signing = SigningConfig(key=KEY, allow_unsigned=frozenset({mavlink2.MAVLINK_MSG_ID_HEARTBEAT}))
+    async with (
+        MavlinkTransport(parse_link(f"udpin:127.0.0.1:{port}"), system_id=1, component_id=1,
+                         signing=signing) as vehicle,
+        MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=255,
+                         component_id=190, signing=SigningConfig(key=KEY)) as gcs,
+        MavlinkTransport(parse_link(f"udpout:127.0.0.1:{port}"), system_id=250,
+                         component_id=190) as stranger,
+    ):
+        gcs.send(heartbeat())
+        await recv_type(vehicle, "HEARTBEAT")
+        stranger.send(heartbeat())
+        rx = await recv_type(vehicle, "HEARTBEAT")  # delivered (the allow-list) ...
+        assert rx.peer == stranger.local_address and not rx.msg.get_signed()
+        assert vehicle.last_peer == gcs.local_address  # ... but it steers nothing
+        vehicle.send(heartbeat())
+        await recv_type(gcs, "HEARTBEAT")
+        assert stranger.recv_nowait() is None
