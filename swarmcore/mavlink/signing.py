@@ -164,7 +164,9 @@ StreamKey = tuple[int, int, int]  # (link id, system id, component id)
 class ReplayTable:
     """The newest accepted timestamp of every signing stream of one link (all its peers).
 
-    Fed only frames whose signature was checked: an entry is proof that a key holder sent it.
+    Fed only frames whose signature was checked (an entry is proof that a key holder sent it)
+    and the frames this end signed itself (`note_sent`: its own frames reflected back are
+    replays, not a "new stream").
     """
 
     def __init__(self) -> None:
@@ -183,6 +185,10 @@ class ReplayTable:
             return False
         self._newest[stream] = timestamp
         return True
+
+    def note_sent(self, stream: StreamKey, timestamp: int) -> None:
+        """Remember a frame this end signed: the same frame reflected back is then a replay."""
+        self._newest[stream] = max(timestamp, self._newest.get(stream, timestamp))
 
     def newest(self, stream: StreamKey) -> int | None:
         return self._newest.get(stream)

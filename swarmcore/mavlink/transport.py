@@ -37,7 +37,8 @@ with strictly increasing 48-bit timestamps, inbound unsigned or wrongly signed f
 (counted in `stats.bad_signature`) unless their id is in `SigningConfig.allow_unsigned`. Inbound
 signed frames: the signature is checked first, then the timestamp against the link's one replay
 table (`swarmcore.mavlink.signing.ReplayTable`): a frame replayed from any source port, or an old
-one, is dropped (also counted in `stats.replayed`), and a forged frame stores nothing. Only a
+one, or one of this end's own frames reflected back, is dropped (also counted in
+`stats.replayed`), and a forged frame stores nothing. Only a
 correctly signed frame moves the udpin/tcpin reply peer (unsigned allow-listed frames are
 delivered but do not).
 
@@ -307,8 +308,11 @@ class MavlinkTransport:
 
     def _send_to(self, msg: MAVLinkMessage, peer: Peer) -> bool:
         codec = self._codec_for(peer)
-        if self.signing is not None and self.signing.sign_outgoing:
+        signing = self.signing
+        if signing is not None and signing.sign_outgoing:
             codec.signing.timestamp = self._sign_clock.next_timestamp(codec.signing.timestamp)
+            own_stream = (signing.link_id, self.system_id, self.component_id)
+            self._replay.note_sent(own_stream, codec.signing.timestamp)
         try:
             buf = msg.pack(codec)
         except Exception as exc:  # a field of the wrong type or range: the caller's bug

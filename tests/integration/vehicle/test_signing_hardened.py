@@ -16,9 +16,18 @@ from pathlib import Path
 
 import pytest
 
+from companion.vehicle import VehicleAdapter, VehicleConfig
+from swarmcore.geodesy import GeoPoint
 from swarmcore.linkspec import parse_link
-from swarmcore.mavlink import MavlinkTransport, Received, SigningConfig, mavlink2, new_codec
-from tests.support.stubs import stub_argv
+from swarmcore.mavlink import (
+    MavlinkTransport,
+    Received,
+    SigningConfig,
+    mavlink2,
+    new_codec,
+    read_signing_key_file,
+)
+from tests.support.stubs import stub_argv, stub_process
 
 pytestmark = [pytest.mark.integration]
 
@@ -154,3 +163,70 @@ def test_stub_refuses_a_key_file_open_to_others(tmp_path: Path) -> None:
     assert done.returncode == 2
     assert done.stderr.strip().count("\n") == 0
     assert f"chmod 600 {path}" in done.stderr and "0644" in done.stderr
+
+
+def signed_frames(tlog: Path, component_id: int) -> list[bytes]:
+    """The signed frames of system 1, `component_id` in a .tlog (8-byte time, then a frame)."""
+    data = tlog.read_bytes() if tlog.exists() else b""
+    frames, at = [], 0
+    while at + 8 + 10 <= len(data):
+        frame_at = at + 8
+        signed = bool(data[frame_at + 2] & mavlink2.MAVLINK_IFLAG_SIGNED)
+        end = frame_at + 10 + data[frame_at + 1] + 2 + (13 if signed else 0)
+        frame = data[frame_at:end]
+        if signed and tuple(frame[5:7]) == (1, component_id) and len(frame) == end - frame_at:
+            frames.append(frame)
+        at = end
+    return frames
+
+
+async def test_companion_udpin_is_not_diverted_by_a_replayed_vehicle_frame(
+    unused_udp_port: int, tmp_path: Path
+) -> None:
+    port = unused_udp_port
+    path = key_file(tmp_path, 0o600)
+    loop = asyncio.get_running_loop()
+    attacker, collector = await loop.create_datagram_endpoint(Collector,
+                                                              local_addr=("127.0.0.1", 0))
+    config = VehicleConfig(link=f"udpin:127.0.0.1:{port}", origin=GeoPoint(42.0, 12.0, 0.0),
+                           signing_key=read_signing_key_file(path),
+                           tlog_path=tmp_path / "flight.tlog")
+    try:
+        async with (
+            stub_process(port=port, autopilot="px4", home="42.0,12.0,0", speedup=5.0,
+                         extra=("--signing-key-file", str(path), "--ready-after-s", "0",
+                                "--prearm-after-s", "0"),
+                         log_path=tmp_path / "stub.log"),
+            asyncio.TaskGroup() as tg,
+        ):
+            vehicle = VehicleAdapter(config)
+            task = tg.create_task(vehicle.run())
+            try:
+                await replay_at_the_companion(vehicle, attacker, port, tmp_path / "flight.tlog")
+            finally:
+                task.cancel()
+        assert collector.datagrams == []  # nothing went to the attacker
+    finally:
+        attacker.close()
+
+
+async def replay_at_the_companion(vehicle: VehicleAdapter, attacker: asyncio.DatagramTransport,
+                                  port: int, tlog: Path) -> None:
+    await vehicle.wait_ready(30.0)
+    for _ in range(100):  # the tlog is flushed at least once a second (bounded: 10 s)
+        # frames the companion accepted from the vehicle, and one it sent (reflected back)
+        own = vehicle.config.own_component_id
+        captured = signed_frames(tlog, 1)[:5] + signed_frames(tlog, own)[:1]
+        if len(captured) == 6:
+            break
+        await asyncio.sleep(0.1)
+    else:
+        pytest.fail("no signed vehicle frame in the companion's tlog")
+    for frame in captured:
+        attacker.sendto(frame, ("127.0.0.1", port))
+    radio = mavlink2.MAVLink_radio_status_message(200, 200, 100, 90, 90, 0, 0)
+    attacker.sendto(bytes(radio.pack(new_codec(1, 68))), ("127.0.0.1", port))  # unsigned, allowed
+    await vehicle.arm()  # the companion's commands still reach the vehicle
+    await vehicle.disarm()
+    stats = vehicle.link_stats
+    assert stats is not None and stats.replayed == len(captured)

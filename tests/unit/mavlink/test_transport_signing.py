@@ -97,3 +97,18 @@ def test_without_required_signing_the_reply_peer_follows_any_speaker() -> None:
     link._data_received(Sender(key=None).heartbeat(), GCS_PORT, datagram=True)
     link._data_received(Sender(system_id=200, key=None).heartbeat(), OTHER_PORT, datagram=True)
     assert link.last_peer == OTHER_PORT
+
+
+
+def test_own_signed_frames_reflected_back_are_refused_as_replays() -> None:
+    sent: list[bytes] = []
+    link = MavlinkTransport(
+        parse_link("udpin:127.0.0.1:14540"), system_id=1, component_id=1,
+        signing=SigningConfig(key=KEY),
+        tap=lambda direction, data, _t: sent.append(data) if direction == "tx" else None,
+    )
+    link._opened = True  # no socket: the write is replaced
+    link._write = lambda _buf, _peer: True  # type: ignore[method-assign]
+    assert link.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3), GCS_PORT)
+    link._data_received(sent[-1], OTHER_PORT, datagram=True)  # our own frame, reflected
+    assert received(link) == [] and link.stats.replayed == 1
