@@ -2,7 +2,8 @@
 
     async with asyncio.TaskGroup():
         vehicle    receive / heartbeat / link watch / setpoint streamer  (companion.vehicle)
-        comms      teammates' states, alerts, commands; own state out   (companion.comms)
+        comms      teammates' states, alerts, commands; own state out   (companion.comms);
+                   commands obeyed only when signed by the plan's ground station key
         requests   take control, land, disarm: one at a time, off the tick  (here)
         progress   the patrol's progress to disk (companion.progress), off the loop (here)
         control    the tick (companion.tick): vehicle state and drained comms in, one command
@@ -30,6 +31,7 @@ from companion.perception.detector import DetectionScenario, SimulatedDetector
 from companion.progress import Progress, progress_path, read_progress, write_progress
 from companion.tick import Ticker, TickInputs, TickOutput
 from companion.vehicle import LinkState, VehicleAdapter, VehicleConfig
+from swarmcore.auth import Verifier
 from swarmcore.bus import Bus
 from swarmcore.errors import SwarmError
 from swarmcore.logsetup import RateLimitedLog
@@ -118,10 +120,14 @@ class Agent:
             async with contextlib.AsyncExitStack() as stack:
                 await stack.enter_async_context(self.vehicle)
                 bus = await stack.enter_async_context(Bus.open(self.config.bus))
+                if self.plan.ground_station_key is None:
+                    logger.warning("no ground station key (the plan names none, no --gs-key): "
+                                   "every command and plan offer will be refused")
                 self.comms = DroneComms(
                     bus, Keys(self.plan.mission_id), self.sysid, self.vehicle.clock,
                     stale_after_s=self.config.peer_stale_after_s,
                     state_rate_hz=self.config.state_rate_hz,
+                    verifier=Verifier(self.plan.ground_station_key),
                 )
                 reason = await self._run_tasks(self.comms)
         finally:

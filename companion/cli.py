@@ -11,6 +11,12 @@ comes in time, the cached plan is flown if there is one (a restart without the g
 else the companion stops with an error. While flying, offers of the plan in use are acknowledged
 again and any other is rejected ("mission in progress").
 
+Plan offers and commands are obeyed only when signed by the ground station's key
+(swarmcore.auth): the one in `--gs-key FILE` (64 hex digits, `groundstation keys`), else with
+`--plan` the one that plan names, else the one pinned with the first plan accepted over the bus
+(kept beside the plan cache, `<cache>.gs_key`), else the one the first offered plan names (then
+pinned). Without any key every command is refused.
+
 After a return on energy the agent does not end: it waits on the ground (phase await_swap) with
 its patrol's progress in STATE_DIR/progress_drone<sysid>.json until the battery reads fresh and
 the operator sends `groundstation operate resume`; a restart with that file waits the same way.
@@ -38,6 +44,7 @@ from companion.comms.plan_intake import (
     wait_for_plan,
 )
 from companion.config import AgentConfig, load_config
+from swarmcore.auth import read_public_key
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.errors import ConfigError, PlanError, SwarmError
 from swarmcore.logsetup import configure_logging
@@ -76,6 +83,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", help="zenoh endpoint to connect to (repeatable)")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on (repeatable)")
     p.add_argument("--signing-key-file", type=Path, help="MAVLink 2 signing key (64 hex digits)")
+    p.add_argument("--gs-key", type=Path, metavar="FILE",
+                   help="the ground station's public key (gs_ed25519.pub): trust only it for "
+                   "plans and commands (default: the plan's, or the one pinned)")
     p.add_argument("--wait-start", action="store_const", const=True, dest="wait_for_start",
                    help="wait for a start command from the ground station before taking off")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -114,10 +124,13 @@ def build(args: argparse.Namespace) -> tuple[AgentConfig, Plan | None]:
         except ValueError as exc:
             raise ConfigError(f"--mission: {exc}") from None
     config.signing_key()  # a bad key file fails here, before anything is opened
+    gs_key = None if args.gs_key is None else read_public_key(args.gs_key)
     if config.plan is None:
         return config, None
     plan = load_plan(_plan_path(config.plan))
     plan.drone(config.sysid)  # PlanError when the plan has no entry for this drone
+    if gs_key is not None:
+        plan = plan.model_copy(update={"ground_station_key": gs_key})
     return config, plan
 
 
@@ -133,6 +146,7 @@ async def receive_plan(args: argparse.Namespace, config: AgentConfig) -> Plan:
         result = await wait_for_plan(
             bus, config.sysid, timeout_s=args.plan_wait, mission=args.mission,
             cache=plan_cache(args, config), reuse_cached=args.reuse_plan,
+            trusted_key=None if args.gs_key is None else read_public_key(args.gs_key),
         )
     logger.info("plan %s of mission %s (from the %s)", result.digest[:12],
                 result.plan.mission_id, result.source)

@@ -11,12 +11,14 @@ import sys
 from collections.abc import Callable
 from types import ModuleType
 
-from groundstation import distribute, monitor, operate, report, simulate
+from groundstation import distribute, keys, monitor, operate, report, simulate
 from groundstation.planning import command as plan_command
 from swarmcore.errors import SwarmError
 from swarmcore.logsetup import configure_logging
 
-_COMMANDS: tuple[ModuleType, ...] = (plan_command, distribute, operate, monitor, simulate, report)
+_COMMANDS: tuple[ModuleType, ...] = (
+    plan_command, keys, distribute, operate, monitor, simulate, report,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

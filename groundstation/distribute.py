@@ -20,6 +20,11 @@ For each drone of the plan the ground station publishes a `PlanOffer` on
   has the plan; rejected = the drone said why (its `reason`: a digest mismatch, a plan it cannot
   read, a mission in progress); an answer to another digest is ignored (logged).
 
+Every offer is signed with the ground station's key (`--key-dir`, `groundstation keys`), each
+put with a fresh seq and signing time (swarmcore.auth), and the plan offered names the key's
+public half (`Plan.ground_station_key`): a drone pins it with its first plan and from then on
+obeys only offers and commands that key signed. A plan that names another key is refused here.
+
 It ends when every drone has answered (or at the timeout). The command prints a table and exits
 0 only when every drone accepted. `distribute()` is the same as an importable coroutine.
 """
@@ -39,6 +44,8 @@ from typing import Any
 
 import yaml
 
+from groundstation.keys import add_key_argument, signer_from
+from swarmcore.auth import Signer
 from swarmcore.bus import Bus, BusConfig, LivelinessChange, QueueMode, Subscription
 from swarmcore.errors import ConfigError, PlanError
 from swarmcore.plan import DronePlan, Plan, Trajectory, drone_digest, load_plan
@@ -145,6 +152,16 @@ def make_offers(plan: Plan, sysids: Iterable[int] | None = None) -> dict[int, Pl
                         sysid, len(offer.plan_text))
         offers[sysid] = offer
     return offers
+
+
+def with_key(plan: Plan, public_key_hex: str) -> Plan:
+    """The plan naming the ground station key `public_key_hex`; PlanError if it names another."""
+    if plan.ground_station_key not in (None, public_key_hex):
+        raise PlanError(
+            f"the plan names ground station key {plan.ground_station_key[:12]}, but this "
+            f"ground station signs with {public_key_hex[:12]} (see groundstation keys)"
+        )
+    return plan.model_copy(update={"ground_station_key": public_key_hex})
 
 
 def make_offer(plan: Plan, sysid: int, seq: int = 0) -> PlanOffer:
@@ -296,19 +313,21 @@ async def distribute(
     plan: Plan,
     sysids: Iterable[int] | None = None,
     *,
+    signer: Signer,
     timeout_s: float = DEFAULT_TIMEOUT_S,
     resend_s: float = DEFAULT_RESEND_S,
     on_change: Callable[[Delivery], None] | None = None,
 ) -> DistributionResult:
     """Offer each drone of `sysids` (default: every drone of the plan) its plan on `bus` until
     every one has answered or `timeout_s` has passed. `on_change` is called with a drone's
-    delivery each time an answer is filed. Never raises for what drones send."""
+    delivery each time an answer is filed. Each offer is signed by `signer`, whose public key
+    the plan offered names. Never raises for what drones send."""
     if not timeout_s > 0.0:
         raise ValueError("timeout_s must be positive")
     targets = sorted(plan.drones) if sysids is None else sorted(set(sysids))
     keys = Keys(plan.mission_id)
+    plan = with_key(plan, signer.public_key_hex)
     offers = make_offers(plan, targets)  # PlanError before anything is sent
-    payloads = {s: encode(o) for s, o in offers.items()}
     tracker = DistributionTracker({s: o.digest for s, o in offers.items()}, resend_s)
     decoder = WireDecoder(keys)
     start_s = time.monotonic()
@@ -331,7 +350,8 @@ async def distribute(
                     logger.info("drone %d: liveliness token %s; offering its plan", sysid,
                                 "appeared" if change.alive else "vanished")
             for sysid in tracker.due(now_s):
-                bus.put(keys.drone(sysid, Channel.PLAN), payloads[sysid])
+                key = keys.drone(sysid, Channel.PLAN)
+                bus.put(key, encode(signer.sign(offers[sysid], key)))
                 tracker.offered(sysid, now_s)
             while (message := acks.get_nowait()) is not None:
                 if not isinstance(message, PlanAck):
@@ -432,6 +452,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     p.add_argument("plan_dir", type=Path, metavar="PLAN_DIR", help="plan directory or plan.yaml")
     add_bus_arguments(p)
+    add_key_argument(p)
     p.add_argument(
         "--timeout",
         type=float,
@@ -454,6 +475,7 @@ def run(args: argparse.Namespace) -> int:
     plan = load_plan(plan_file(args.plan_dir))
     sysids = parse_sysids(args.drones, plan)
     config = bus_config_from(args)
+    signer = signer_from(args)
 
     def show(delivery: Delivery) -> None:
         print(
@@ -465,7 +487,8 @@ def run(args: argparse.Namespace) -> int:
     async def go() -> DistributionResult:
         async with Bus.open(config) as bus:
             return await distribute(
-                bus, plan, sysids, timeout_s=args.timeout, resend_s=args.resend, on_change=show
+                bus, plan, sysids, signer=signer, timeout_s=args.timeout, resend_s=args.resend,
+                on_change=show,
             )
 
     print(f"distribute: mission {plan.mission_id}, drones {sysids}", flush=True)

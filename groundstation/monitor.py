@@ -8,6 +8,9 @@ when its liveliness token vanished; `wait` with a token but no state yet), phase
 mission frame, battery, link age (seconds since its last state arrived), alerts it sent, its
 patrol progress (the patrol clock's tau over the trajectory's end, `PatrolProgress`: `42%`;
 `done` once finished; `-` when not reported, before its patrol begins), the target it works on.
+Below the drones, one line lists the plan offers and commands each drone refused, by reason
+(not signed by the ground station's key, forged, replayed, outside the time window:
+swarmcore.auth), as its states report them; absent while none was refused.
 A drone in `await_swap` has landed on energy and waits for a fresh pack and the operator's
 `groundstation resume PLAN_DIR --drone N`; its progress column says where it will resume.
 Per target (by id): its furthest status (suspected, dismissed, confirmed, identified), position,
@@ -67,6 +70,12 @@ class DroneView:
     received_s: float | None = None  # monotonic time its last state arrived
     alive: bool | None = None  # liveliness token: True present, False vanished, None unknown
     alerts: int = 0
+
+    @property
+    def refused(self) -> dict[str, int]:
+        """The ground station messages it refused (swarmcore.auth), by reason, as it reports."""
+        latest = self.state if self.state is not None else self.status
+        return dict(latest.refused) if latest is not None else {}
 
     def link(self, now_s: float, stale_after_s: float) -> str:
         if self.alive is False:
@@ -183,6 +192,11 @@ def render(
             target, progress = "-", "-"
         lines.append(f"{sysid:>5} {links[sysid]:<5} {cells} {age:>6} {d.alerts:>6} "
                      f"{progress:>6}  {target}")
+    refused = {s: d.refused for s, d in sorted(view.drones.items()) if d.refused}
+    if refused:
+        lines.append("refused ground station messages: " + "; ".join(
+            f"drone {s}: " + ", ".join(f"{k} {n}" for k, n in sorted(r.items()))
+            for s, r in refused.items()))
     if view.targets:
         lines.append(f"{'target':<10} {'status':<10} {'x_m':>8} {'y_m':>8} {'by':>3}  reported by")
     for target_id in sorted(view.targets):

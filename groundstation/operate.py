@@ -13,6 +13,10 @@ drones' mission machine treats repeats alike: `start` carries one absolute UTC t
 once, so a repeat sets the same time again; a repeated abort finds the drone landing, a repeated
 return finds it returning.
 
+Every command is signed with the ground station's key (`--key-dir`, see `groundstation keys`):
+each repeat and each key gets its own signature, sequence number and signing time
+(swarmcore.auth), and drones obey only what their trusted key signed.
+
 Before sending, the command waits up to `--wait` seconds for the drones' liveliness tokens
 (`sar/<m>/alive/<id>`) and reports which it saw. It exits 0 when every expected drone (the plan's,
 or the `--drone` ones; with only `--mission`, at least one) was seen; it sends in any case.
@@ -30,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from groundstation.distribute import add_bus_arguments, bus_config_from, plan_file
+from groundstation.keys import add_key_argument, signer_from
+from swarmcore.auth import Signer
 from swarmcore.bus import Bus
 from swarmcore.errors import ConfigError
 from swarmcore.plan import load_plan
@@ -92,6 +98,7 @@ async def send_command(
     keys: Keys,
     message: MissionStart | MissionCommand,
     *,
+    signer: Signer,
     drones: Iterable[int] = (),
     expect: Iterable[int] = (),
     repeat: int = DEFAULT_REPEAT,
@@ -100,7 +107,8 @@ async def send_command(
 ) -> SendReport:
     """Wait up to `wait_s` for the `expect`ed drones' tokens (any one if none expected), then
     publish `message` `repeat` times `interval_s` apart on the broadcast key (or on each of
-    `drones`' keys); the seq increases with each repeat, the content does not change."""
+    `drones`' keys), each put signed by `signer` for its key (its own seq and time); the
+    content does not change."""
     if repeat < 1 or interval_s < 0.0 or wait_s < 0.0:
         raise ValueError("repeat >= 1, interval_s >= 0 and wait_s >= 0")
     expected = set(expect)
@@ -124,9 +132,8 @@ async def send_command(
     targets = command_keys(keys, drones)
     puts = 0
     for i in range(repeat):
-        payload = encode(message.model_copy(update={"seq": message.seq + i}))
         for key in targets:
-            bus.put(key, payload)
+            bus.put(key, encode(signer.sign(message, key)))
             puts += 1
         if i + 1 < repeat:
             await asyncio.sleep(interval_s)
@@ -155,6 +162,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="send to this drone only, on its own key (repeatable)",
     )
     add_bus_arguments(p)
+    add_key_argument(p)
     p.add_argument(
         "--repeat",
         type=int,
@@ -228,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
         message = command_message(CommandKind(args.kind), args.reason)
         what = args.kind
     config = bus_config_from(args)
+    signer = signer_from(args)
 
     async def go() -> SendReport:
         async with Bus.open(config) as bus:
@@ -235,6 +244,7 @@ def run(args: argparse.Namespace) -> int:
                 bus,
                 keys,
                 message,
+                signer=signer,
                 drones=args.drone,
                 expect=expect,
                 repeat=args.repeat,

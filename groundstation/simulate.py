@@ -8,7 +8,8 @@
    `companion` per drone, all as separate processes: MAVLink on 127.0.0.1, zenoh peers on
    tcp/127.0.0.1 with multicast scouting off, every companion connected to every other;
    hands each companion its plan over zenoh (`groundstation.distribute`, acknowledged by
-   digest);
+   digest), signed with a key pair made for the run in `run/keys/` (swarmcore.auth), which
+   each companion pins with its plan;
 3. watches the swarm over zenoh (this process is a peer too), injects the faults asked for,
    and waits until every companion has ended (landed, killed, or the time limit);
 4. stops every process it started (also on Ctrl-C or a failure), then writes the figures and
@@ -52,6 +53,7 @@ from groundstation.scenario import (
     paper_area_geojson,
     points,
 )
+from swarmcore.auth import Signer, generate_key_pair
 from swarmcore.bus import Bus, BusConfig, QueueMode
 from swarmcore.errors import ConfigError
 from swarmcore.geodesy import LocalTangentPlane
@@ -131,6 +133,7 @@ class Simulation:
         for line in result.stderr.splitlines():
             if "warning:" in line:  # e.g. a flight that does not fit the battery
                 print(line, file=sys.stderr)
+        generate_key_pair(out / "keys")  # this run's ground station key (swarmcore.auth)
         return plan_dir
 
     def _autopilot(self, sysid: int) -> str:
@@ -265,7 +268,9 @@ class Simulation:
             Bus.open(bus_config) as bus,
             bus.subscribe(keys.all_drones(Channel.STATE), QueueMode.LATEST) as states,
         ):
-            result = await distribute(bus, plan, sysids, timeout_s=60.0, resend_s=0.5)
+            signer = Signer.load(self.out / "keys")
+            result = await distribute(bus, plan, sysids, signer=signer, timeout_s=60.0,
+                                      resend_s=0.5)
             self.distribution = {
                 "accepted": result.accepted,
                 "missing": result.missing,

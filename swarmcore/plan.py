@@ -467,6 +467,14 @@ class Plan(_Model):
         None,
         description="the vehicle profile the drones' energy estimates used; None in older plans",
     )
+    ground_station_key: str | None = Field(
+        default=None,
+        pattern=r"^[0-9a-f]{64}$",
+        description=(
+            "the ground station's Ed25519 public key (hex, swarmcore.auth): a companion trusts "
+            "it for plan offers and commands; not part of the digests"
+        ),
+    )
     drones: dict[int, DronePlan] = Field(min_length=1)
 
     @model_validator(mode="after")
@@ -545,12 +553,13 @@ def _canonical_json(data: Any) -> bytes:
 
 def plan_digest(plan: Plan) -> str:
     """sha256 (hex) of the plan's canonical serialisation."""
-    return hashlib.sha256(_canonical_json(plan.model_dump(mode="json"))).hexdigest()
+    data = plan.model_dump(mode="json", exclude={"ground_station_key"})
+    return hashlib.sha256(_canonical_json(data)).hexdigest()
 
 
 def drone_digest(plan: Plan, sysid: int) -> str:
     """sha256 (hex) of the mission header plus one drone's part (what that drone acknowledges)."""
-    data = plan.model_dump(mode="json", exclude={"drones"})
+    data = plan.model_dump(mode="json", exclude={"drones", "ground_station_key"})
     data["drone"] = plan.drone(sysid).model_dump(mode="json")
     return hashlib.sha256(_canonical_json(data)).hexdigest()
 

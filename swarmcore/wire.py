@@ -132,6 +132,11 @@ class DroneState(WireModel):
     patrol: PatrolProgress | None = Field(
         default=None, description="patrol progress; absent from senders that do not report it"
     )
+    refused: dict[Annotated[str, Field(max_length=32)], Annotated[int, Field(ge=0)]] = Field(
+        default_factory=dict, max_length=16,
+        description="ground station messages this drone refused so far (swarmcore.auth), by "
+        "DropReason value",
+    )
 
 
 class DroneStatus(WireModel):
@@ -146,6 +151,9 @@ class DroneStatus(WireModel):
     control: ControlHolder = ControlHolder.NONE
     reason: str = Field(default="", max_length=200)
     patrol: PatrolProgress | None = None
+    refused: dict[Annotated[str, Field(max_length=32)], Annotated[int, Field(ge=0)]] = Field(
+        default_factory=dict, max_length=16
+    )
 
 
 class TargetAlert(WireModel):
@@ -162,6 +170,20 @@ class TargetAlert(WireModel):
     ring_radius_m: float | None = Field(default=None, gt=0.0, description="CONFIRMED: ring radius")
 
 
+class Auth(BaseModel):
+    """The ground station's signature of a plan offer or command (swarmcore.auth).
+
+    The Ed25519 signature covers the whole message with `sig` empty, so `to` (the key
+    expression it was signed for: the mission's broadcast key or one drone's key), `unix_s`
+    (its wall-clock time of signing) and the message's `seq` are bound to it."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    to: str = Field(max_length=200, description="the key expression it was signed for")
+    unix_s: float = Field(ge=0.0, description="UTC seconds at signing")
+    sig: str = Field(default="", max_length=256, description="Ed25519 signature, hex")
+
+
 class PlanOffer(WireModel):
     """A plan for one drone; the plan document itself is opaque here (swarmcore.plan reads it)."""
 
@@ -173,6 +195,7 @@ class PlanOffer(WireModel):
         description="sha256 hex naming the plan carried (e.g. swarmcore.plan.drone_digest)",
     )
     plan_text: str = Field(max_length=MAX_PAYLOAD_BYTES)
+    auth: Auth | None = Field(default=None, description="the ground station's signature")
 
 
 class PlanAck(WireModel):
@@ -188,12 +211,18 @@ class MissionStart(WireModel):
 
     type: Literal["start"] = "start"
     start_unix_s: float = Field(ge=0.0)
+    auth: Auth | None = Field(default=None, description="the ground station's signature")
 
 
 class MissionCommand(WireModel):
     type: Literal["command"] = "command"
     kind: CommandKind
     reason: str = Field(default="", max_length=500)
+    auth: Auth | None = Field(default=None, description="the ground station's signature")
+
+
+SignedMessage = PlanOffer | MissionStart | MissionCommand
+"""What only the ground station may send: accepted only when signed by its key."""
 
 
 WireMessage = Annotated[
@@ -314,6 +343,22 @@ class DropReason(StrEnum):
     SPOOFED_SENDER = "spoofed_sender"  # sender differs from the one the key names
     STALE_SEQ = "stale_seq"  # counted by consumers that order a sender's messages
     QUEUE_FULL = "queue_full"  # counted by consumers whose inbound queue overflowed
+    # a plan offer or command refused by swarmcore.auth.Verifier (never executed):
+    NO_TRUSTED_KEY = "no_trusted_key"  # this drone holds no ground station key
+    UNSIGNED = "unsigned"
+    MALFORMED_SIGNATURE = "malformed_signature"
+    BAD_SIGNATURE = "bad_signature"  # not signed by the trusted key, or altered
+    WRONG_TARGET = "wrong_target"  # signed for another mission's or drone's key
+    OUTSIDE_WINDOW = "outside_window"  # signed too long ago (or in the future)
+    REPLAYED = "replayed"  # a sequence number not above the last accepted on that key
+
+
+AUTH_REFUSALS = frozenset({
+    DropReason.NO_TRUSTED_KEY, DropReason.UNSIGNED, DropReason.MALFORMED_SIGNATURE,
+    DropReason.BAD_SIGNATURE, DropReason.WRONG_TARGET, DropReason.OUTSIDE_WINDOW,
+    DropReason.REPLAYED,
+})
+"""The drop reasons of swarmcore.auth: a ground station message refused."""
 
 
 def _has_non_finite(value: Any) -> bool:

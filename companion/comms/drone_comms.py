@@ -5,7 +5,10 @@ In: teammates' states (latest per peer, stale ones dropped by age in the injecte
 alerts, commands and plan offers from the ground station, and teammates appearing and vanishing
 (liveliness). Everything received is decoded by `swarmcore.wire.WireDecoder`: a bad message is
 dropped, counted by reason (`drops`) and logged at a limited rate; nothing received can raise
-into the caller.
+into the caller. Commands and plan offers are kept only when `verifier` (swarmcore.auth) finds
+them signed by the ground station's key for this key expression, fresh and not replayed; the
+others are dropped and counted by their `DropReason` (`auth_refusals`). Without a verifier
+every command and offer is refused (`no_trusted_key`).
 
     comms = DroneComms(bus, Keys("m1"), drone_id=1, clock=clock)
     async with asyncio.TaskGroup() as tg:
@@ -27,10 +30,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 
+from swarmcore.auth import Verifier
 from swarmcore.bus import Bus, BusError, BusSample, LivelinessChange, QueueMode, Subscription
 from swarmcore.clock import Clock
 from swarmcore.logsetup import RateLimitedLog
 from swarmcore.wire import (
+    AUTH_REFUSALS,
     Channel,
     DroneState,
     DroneStatus,
@@ -40,6 +45,7 @@ from swarmcore.wire import (
     MissionStart,
     PlanAck,
     PlanOffer,
+    SignedMessage,
     TargetAlert,
     WireDecoder,
     WireModel,
@@ -83,6 +89,7 @@ class DroneComms:
         stale_after_s: float = 2.0,
         state_rate_hz: float = 10.0,
         inbox_size: int = 256,
+        verifier: Verifier | None = None,
     ) -> None:
         if not stale_after_s > 0.0 or not state_rate_hz > 0.0:
             raise ValueError("stale_after_s and state_rate_hz must be positive")
@@ -94,6 +101,7 @@ class DroneComms:
         self.state_rate_hz = state_rate_hz
         self._inbox_size = inbox_size
         self._decoder = WireDecoder(keys)
+        self.verifier = verifier if verifier is not None else Verifier(None)
         self._extra_drops: Counter[str] = Counter()
         self._log = RateLimitedLog(logger)
         self._log_lock = threading.Lock()
@@ -121,9 +129,10 @@ class DroneComms:
         )
 
     def publish_state(self, state: DroneState | DroneStatus) -> None:
-        """Publish this drone's state (or its pose-less status); sender, seq and time are filled
-        in here."""
-        self.bus.put(self.keys.drone(self.drone_id, Channel.STATE), encode(self._stamp(state)))
+        """Publish this drone's state (or its pose-less status); sender, seq, time and the
+        refusal counts (`auth_refusals`, shown by the monitor) are filled in here."""
+        stamped = self._stamp(state).model_copy(update={"refused": self.auth_refusals})
+        self.bus.put(self.keys.drone(self.drone_id, Channel.STATE), encode(stamped))
 
     def publish_alert(self, alert: TargetAlert) -> None:
         """Publish a target alert; sender, seq and time are filled in here."""
@@ -193,6 +202,18 @@ class DroneComms:
         if sample.deleted:
             return None
         message = self._decoder.decode(sample.key, sample.payload)
+        if isinstance(message, SignedMessage):
+            refused = self.verifier.check(sample.key, message)
+            if refused is not None:
+                self._decoder.count(refused)
+                with self._log_lock:
+                    self._log.warning(
+                        "refused", self.clock.now_s(),
+                        "drone %d: refused a %s on %s (%s); refusals so far: %s",
+                        self.drone_id, message.type, sample.key, refused.value,
+                        self.auth_refusals,
+                    )
+                return None
         if message is None:
             self._log_drops()
         return message
@@ -332,6 +353,12 @@ class DroneComms:
         if overflow:
             total[DropReason.QUEUE_FULL.value] += overflow
         return total
+
+    @property
+    def auth_refusals(self) -> dict[str, int]:
+        """Ground station messages refused so far (swarmcore.auth), by `DropReason` value."""
+        drops = self._decoder.drops
+        return {r.value: drops[r.value] for r in AUTH_REFUSALS if drops[r.value]}
 
     @property
     def accepted(self) -> int:

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from groundstation.cli import main as groundstation
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
-from swarmcore.plan import Plan, load_plan
+from swarmcore.plan import Plan, load_plan, save_plan
+from tests.support.keys import gs_signer
 
 ORIGIN = GeoPoint(42.6285498, 13.2863428, 0.0)
 """The paper's area (its ground is about 950 m above sea level)."""
@@ -44,7 +45,9 @@ def make_plan(
     mission_id: str = "test",
 ) -> Plan:
     """Plan a `width_m` x `height_m` field (mission frame about ORIGIN at `ground_alt_m`) for
-    `drones` drones launched from `launch_m` (mission-frame x, y; default: the planner's)."""
+    `drones` drones launched from `launch_m` (mission-frame x, y; default: the planner's).
+    The plan names the ground station key of `work`/keys (`tests.support.keys.gs_signer`), so
+    companions flying it obey what that key signs."""
     work.mkdir(parents=True, exist_ok=True)
     area = work / "area.geojson"
     area.write_text(json.dumps(field_geojson(width_m, height_m)))
@@ -58,4 +61,9 @@ def make_plan(
         args += ["--launch", ";".join(f"{p.lat_deg:.8f},{p.lon_deg:.8f}" for p in points)]
     code = groundstation(args)
     assert code == 0, f"groundstation plan failed ({code})"
-    return load_plan(work / "plan" / "plan.yaml")
+    path = work / "plan" / "plan.yaml"
+    plan = load_plan(path).model_copy(
+        update={"ground_station_key": gs_signer(work).public_key_hex}
+    )
+    save_plan(plan, path)
+    return plan

@@ -16,6 +16,7 @@ import pytest
 from groundstation.processes import free_port
 from groundstation.runlogs import RunLogs, coverage
 from tests.support.flight import Drone, Swarm
+from tests.support.keys import gs_signer
 from tests.support.plans import make_plan
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(300)]
@@ -64,6 +65,7 @@ async def operator_resume(swarm: Swarm, listen_port: int) -> None:
                        connect=[f"tcp/127.0.0.1:{swarm.zenoh_ports[1]}"])
     async with Bus.open(config) as bus:
         report = await send_command(bus, Keys("energy"), command_message(CommandKind.RESUME),
+                                    signer=gs_signer(swarm.plan_dir.parent),
                                     drones=[1], expect=[1])
         assert report.seen == [1]
 

@@ -14,6 +14,7 @@ import pytest
 
 from groundstation.processes import free_port
 from tests.support.flight import Swarm, solo_swarms
+from tests.support.keys import gs_signer
 from tests.support.plans import make_plan
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(300)]
@@ -174,6 +175,7 @@ def test_resume_hands_the_vehicle_back_and_the_patrol_goes_on(
     async def resume() -> None:
         async with Bus.open(config) as bus:
             report = await send_command(bus, Keys("pilot"), command_message(CommandKind.RESUME),
+                                        signer=gs_signer(swarm.plan_dir.parent),
                                         drones=[1], expect=[1])
             assert report.seen == [1]
 

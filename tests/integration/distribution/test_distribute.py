@@ -15,12 +15,13 @@ from pathlib import Path
 import pytest
 
 from groundstation import distribute as distribute_module
-from groundstation.distribute import Delivery, DeliveryStatus, distribute
+from groundstation.distribute import Delivery, DeliveryStatus, distribute, with_key
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.plan import Plan, drone_digest, load_plan, save_plan
 from swarmcore.wire import Channel, Keys, PlanAck, PlanOffer, WireDecoder, encode
 from tests.integration.distribution.helpers import ROOT, Companion
 from tests.support.comms import ep
+from tests.support.keys import gs_signer
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
 
@@ -40,6 +41,8 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
     unused_udp_port_factory: Callable[[], int],
 ) -> None:
     plan = make_plan(2)
+    signer = gs_signer(tmp_path)
+    keyed = with_key(plan, signer.public_key_hex)  # what the drones hold: the plan and the key
     plan_dir = tmp_path / "plan"
     plan_dir.mkdir()
     save_plan(plan, plan_dir / "plan.yaml")
@@ -54,6 +57,7 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
         sys.executable, "-m", "groundstation.cli", "distribute", str(plan_dir),
         *[a for p in ports.values() for a in ("--connect", ep(p))],
         "--listen", ep(unused_tcp_port_factory()), "--timeout", "30",
+        "--key-dir", str(tmp_path / "keys"),
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE, env=env, cwd=ROOT,
     )
     out, err = await asyncio.wait_for(gs.communicate(), 40)
@@ -66,7 +70,9 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
 
     # each drone kept the plan it acknowledged, and its agent flies exactly that plan
     for companion in companions:
-        assert load_plan(companion.cache) == plan
+        assert load_plan(companion.cache) == keyed
+        assert companion.cache.with_name(companion.cache.stem + ".gs_key").read_text().strip() \
+            == signer.public_key_hex  # pinned
         await wait_until_async("the agent's flight log",
                                lambda c=companion: (c.log_dir / f"drone{c.sysid}.jsonl").exists()
                                and bool((c.log_dir / f"drone{c.sysid}.jsonl").read_text()), 15)
@@ -80,10 +86,10 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
         listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports.values()]
     )
     async with Bus.open(config) as bus:
-        again = await distribute(bus, plan, timeout_s=20, resend_s=0.3)
+        again = await distribute(bus, plan, signer=signer, timeout_s=20, resend_s=0.3)
         assert again.ok, again.deliveries
         other = make_plan(2, knots=9)
-        refused = await distribute(bus, other, timeout_s=20, resend_s=0.3)
+        refused = await distribute(bus, other, signer=signer, timeout_s=20, resend_s=0.3)
     assert not refused.ok and not refused.timed_out
     for sysid, delivery in refused.deliveries.items():
         assert delivery.status is DeliveryStatus.REJECTED
@@ -91,7 +97,7 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
             f"mission in progress (flying plan {drone_digest(plan, sysid)[:12]})"
         )
     for companion in companions:
-        assert load_plan(companion.cache) == plan  # the refused plan did not replace it
+        assert load_plan(companion.cache) == keyed  # the refused plan did not replace it
         assert await companion.stop() == 1  # SIGTERM: "stopped by a signal"
         assert "mission ended: stopped by a signal" in companion.text()
 
@@ -103,6 +109,7 @@ async def test_late_joiner_and_restarted_drone_get_their_plan(
     unused_udp_port_factory: Callable[[], int],
 ) -> None:
     plan = make_plan(2)
+    signer = gs_signer(tmp_path)
     keys = Keys(plan.mission_id)
     gs_port = unused_tcp_port_factory()
     events: list[tuple[int, DeliveryStatus]] = []
@@ -122,7 +129,7 @@ async def test_late_joiner_and_restarted_drone_get_their_plan(
             return True
 
         job = asyncio.create_task(
-            distribute(bus, plan, timeout_s=40, resend_s=0.3, on_change=note)
+            distribute(bus, plan, signer=signer, timeout_s=40, resend_s=0.3, on_change=note)
         )
         first = await Companion.start(1, tmp_path, listen=unused_tcp_port_factory(),
                                       udp=unused_udp_port_factory(), connect=[gs_port])
@@ -147,7 +154,7 @@ async def test_late_joiner_and_restarted_drone_get_their_plan(
     assert result.ok, result.deliveries
     assert result.deliveries[1].restarts == 1
     assert "accepted plan" in again.text() and "(from the offer)" in again.text()
-    assert load_plan(late.cache) == plan
+    assert load_plan(late.cache) == with_key(plan, signer.public_key_hex)
 
 
 async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
@@ -158,6 +165,7 @@ async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     plan = make_plan(1)
+    signer = gs_signer(tmp_path)
     keys = Keys(plan.mission_id)
     gs_port = unused_tcp_port_factory()
     async with Bus.open(BusConfig(listen=[ep(gs_port)])) as bus:
@@ -172,7 +180,7 @@ async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
             return {s: o.model_copy(update={"digest": "f" * 64}) for s, o in offers.items()}
 
         monkeypatch.setattr(distribute_module, "make_offers", tampered)
-        bad = await distribute(bus, plan, timeout_s=20, resend_s=0.3)
+        bad = await distribute(bus, plan, signer=signer, timeout_s=20, resend_s=0.3)
         monkeypatch.undo()
         delivery = bad.deliveries[1]
         assert not bad.ok and delivery.status is DeliveryStatus.REJECTED
@@ -183,9 +191,9 @@ async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
         assert not drone.cache.exists()  # nothing saved from a rejected offer
         # garbage on its plan key changes nothing; the right offer is then accepted
         bus.put(keys.drone(1, Channel.PLAN), b"\x00not json")
-        good = await distribute(bus, plan, timeout_s=20, resend_s=0.3)
+        good = await distribute(bus, plan, signer=signer, timeout_s=20, resend_s=0.3)
     assert good.ok
-    assert load_plan(drone.cache) == plan
+    assert load_plan(drone.cache) == with_key(plan, signer.public_key_hex)
     assert "rejected: digest mismatch" in drone.text()
 
 

@@ -16,12 +16,14 @@ import pytest
 from companion.comms import DroneComms
 from groundstation.monitor import SwarmView, render, watch
 from groundstation.operate import command_message, send_command
+from swarmcore.auth import Verifier
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
 from swarmcore.plan import save_plan
 from swarmcore.wire import CommandKind, Keys, MissionCommand, MissionStart
 from tests.integration.distribution.helpers import ROOT
 from tests.support.comms import ep, running
+from tests.support.keys import gs_signer
 from tests.support.states import drone_state
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
@@ -54,25 +56,29 @@ def collector(
 
 
 @contextlib.asynccontextmanager
-async def drone(sysid: int, port: int, x_m: float = 0.0) -> AsyncIterator[DroneComms]:
-    """A drone's comms on its own session: its token, its state at 20 Hz, its inbox."""
+async def drone(
+    sysid: int, port: int, x_m: float = 0.0, *, trust: str | None = None
+) -> AsyncIterator[DroneComms]:
+    """A drone's comms on its own session: its token, its state at 20 Hz, its inbox of the
+    commands signed by the ground station key `trust`."""
     clock = ScaledClock()
     async with Bus.open(BusConfig(listen=[ep(port)])) as bus:
-        comms = DroneComms(bus, KEYS, sysid, clock, state_rate_hz=20.0)
+        comms = DroneComms(bus, KEYS, sysid, clock, state_rate_hz=20.0,
+                           verifier=Verifier(trust))
         async with running(comms, drone_state(sysid, x_m, 5.0, battery=0.75)):
             yield comms
 
 
 async def test_start_from_the_cli_reaches_a_drone_with_one_start_time(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     port = unused_tcp_port_factory()
     received: list[MissionStart | MissionCommand] = []
-    async with drone(1, port) as comms:
+    async with drone(1, port, trust=gs_signer(tmp_path).public_key_hex) as comms:
         before = time.time()
         rc, out, err = await groundstation(
             "start", "--mission", MISSION, "--connect", ep(port), "--in", "30",
-            "--repeat", "4", "--interval", "0.1")
+            "--repeat", "4", "--interval", "0.1", "--key-dir", str(tmp_path / "keys"))
         assert rc == 0, err
         assert "drones seen: [1]" in out
         await wait_until_async("the start command", collector(comms, received), 5)
@@ -85,20 +91,24 @@ async def test_start_from_the_cli_reaches_a_drone_with_one_start_time(
 
 
 async def test_abort_to_one_drone_and_return_to_all_reach_their_drones(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     ports = [unused_tcp_port_factory(), unused_tcp_port_factory()]
     config = BusConfig(listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports])
-    async with drone(1, ports[0]) as one, drone(2, ports[1]) as two, Bus.open(config) as bus:
+    gs = gs_signer(tmp_path)
+    trust = gs.public_key_hex
+    async with drone(1, ports[0], trust=trust) as one, drone(2, ports[1], trust=trust) as two, \
+            Bus.open(config) as bus:
         report = await send_command(bus, KEYS, command_message(CommandKind.ABORT, "test"),
-                                    drones=[2], expect=[2], repeat=3, interval_s=0.05)
+                                    signer=gs, drones=[2], expect=[2], repeat=3,
+                                    interval_s=0.05)
         assert 2 in report.seen and report.puts == 3
         got: list[MissionStart | MissionCommand] = []
         await wait_until_async("the abort on drone 2's key", collector(two, got), 5)
         assert {(c.kind, c.reason) for c in got if isinstance(c, MissionCommand)} == {
             (CommandKind.ABORT, "test")}
-        await send_command(bus, KEYS, command_message(CommandKind.RETURN), expect=[1, 2],
-                           repeat=3, interval_s=0.05)
+        await send_command(bus, KEYS, command_message(CommandKind.RETURN), signer=gs,
+                           expect=[1, 2], repeat=3, interval_s=0.05)
         firsts: list[MissionStart | MissionCommand] = []
         seconds: list[MissionStart | MissionCommand] = []
 
@@ -116,9 +126,10 @@ async def test_return_from_the_cli_says_which_planned_drones_were_not_seen(
     plan = make_plan(2, mission=MISSION)
     save_plan(plan, tmp_path / "plan.yaml")
     port = unused_tcp_port_factory()
-    async with drone(1, port) as comms:
+    async with drone(1, port, trust=gs_signer(tmp_path).public_key_hex) as comms:
         rc, out, err = await groundstation(
-            "return", str(tmp_path), "--connect", ep(port), "--wait", "1.5", "--repeat", "2")
+            "return", str(tmp_path), "--connect", ep(port), "--wait", "1.5", "--repeat", "2",
+            "--key-dir", str(tmp_path / "keys"))
         await wait_until_async("the return command", lambda: bool(comms.drain_commands()), 5)
     assert rc == 1
     assert "drones seen: [1]" in out

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from companion.comms import DroneComms, PeerEventKind
+from swarmcore.auth import Verifier
 from swarmcore.clock import ManualClock
 from swarmcore.wire import (
     AlertKind,
@@ -17,9 +18,11 @@ from swarmcore.wire import (
     encode,
     make_target_id,
 )
+from tests.support.keys import memory_signer
 from tests.support.states import drone_state, target_alert
 
 KEYS = Keys("m")
+GS = memory_signer()
 
 
 class FakeBus:
@@ -32,7 +35,9 @@ class FakeBus:
 
 def comms(clock: ManualClock) -> tuple[DroneComms, FakeBus]:
     bus = FakeBus()
-    return DroneComms(bus, KEYS, 1, clock, stale_after_s=2.0), bus  # type: ignore[arg-type]
+    verifier = Verifier(GS.public_key_hex)
+    return DroneComms(bus, KEYS, 1, clock, stale_after_s=2.0,  # type: ignore[arg-type]
+                      verifier=verifier), bus
 
 
 def test_peers_go_stale_by_the_injected_clock() -> None:
@@ -85,10 +90,33 @@ def test_own_echoes_are_ignored_and_alerts_commands_are_queued() -> None:
     assert me.peers() == {}
     alert = target_alert(3, AlertKind.SUSPECTED, make_target_id(3, 1), 1.0, 2.0, confidence=0.5)
     me.handle(KEYS.drone(3, Channel.ALERT), encode(alert))
-    me.handle(KEYS.broadcast_cmd, encode(MissionCommand(sender=0, t_s=0, kind=CommandKind.RETURN)))
+    command = MissionCommand(sender=0, t_s=0, kind=CommandKind.RETURN)
+    me.handle(KEYS.broadcast_cmd, encode(GS.sign(command, KEYS.broadcast_cmd)))
     assert me.drain_alerts() == [alert] and me.drain_alerts() == []
-    (command,) = me.drain_commands()
-    assert isinstance(command, MissionCommand) and command.kind is CommandKind.RETURN
+    (got,) = me.drain_commands()
+    assert isinstance(got, MissionCommand) and got.kind is CommandKind.RETURN
+
+
+def test_commands_not_signed_by_the_ground_station_are_dropped_and_counted() -> None:
+    me, _ = comms(ManualClock())
+    command = MissionCommand(sender=0, t_s=0, kind=CommandKind.ABORT)
+    signed = GS.sign(command, KEYS.broadcast_cmd)
+    me.handle(KEYS.broadcast_cmd, encode(command))  # unsigned
+    me.handle(KEYS.broadcast_cmd, encode(memory_signer().sign(command, KEYS.broadcast_cmd)))
+    me.handle(KEYS.drone(1, Channel.CMD), encode(signed))  # signed for the broadcast key
+    me.handle(KEYS.broadcast_cmd, encode(signed))
+    me.handle(KEYS.broadcast_cmd, encode(signed))  # replayed
+    assert len(me.drain_commands()) == 1
+    assert me.auth_refusals == {"unsigned": 1, "bad_signature": 1, "wrong_target": 1,
+                                "replayed": 1}
+    assert me.drops["replayed"] == 1
+
+
+def test_without_a_trusted_key_every_command_is_refused() -> None:
+    me = DroneComms(FakeBus(), KEYS, 1, ManualClock())  # type: ignore[arg-type]
+    command = GS.sign(MissionCommand(sender=0, t_s=0, kind=CommandKind.ABORT), KEYS.broadcast_cmd)
+    me.handle(KEYS.broadcast_cmd, encode(command))
+    assert me.drain_commands() == [] and me.auth_refusals == {"no_trusted_key": 1}
 
 
 def test_published_messages_are_stamped_and_decodable() -> None:
@@ -111,3 +139,11 @@ def test_bad_messages_are_counted_never_raised() -> None:
     me.handle(key, encode(drone_state(3, seq=1)))
     assert me.drops == {"not_json": 1, "non_finite": 1, "spoofed_sender": 1}
     assert me.peers() == {} and math.isfinite(clock.now_s())
+
+
+def test_states_published_carry_the_refusal_counts() -> None:
+    me, bus = comms(ManualClock())
+    me.handle(KEYS.broadcast_cmd, encode(MissionCommand(sender=0, t_s=0, kind=CommandKind.ABORT)))
+    me.publish_state(drone_state(1))
+    decoded = WireDecoder(KEYS).decode(*bus.sent[-1])
+    assert decoded is not None and decoded.refused == {"unsigned": 1}  # type: ignore[attr-defined]

@@ -11,6 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from swarmcore.wire import (
+    AUTH_REFUSALS,
     GROUND_STATION_ID,
     AlertKind,
     Channel,
@@ -148,7 +149,7 @@ def test_bad_message_is_dropped_and_counted_by_reason(name: str, key: str, paylo
 
 
 def test_every_decoder_drop_reason_has_a_case() -> None:
-    consumer_reasons = {DropReason.STALE_SEQ, DropReason.QUEUE_FULL}
+    consumer_reasons = {DropReason.STALE_SEQ, DropReason.QUEUE_FULL, *AUTH_REFUSALS}
     assert set(EXPECTED_REASON.values()) == set(DropReason) - consumer_reasons
 
 

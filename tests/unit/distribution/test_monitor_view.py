@@ -105,3 +105,13 @@ def test_identified_overrides_dismissed() -> None:
 
 def test_empty_view() -> None:
     assert "(no drone seen yet)" in render(SwarmView(), 0.0, "m")
+
+
+def test_refused_ground_station_messages_are_listed_by_drone_and_reason() -> None:
+    view = SwarmView()
+    view.on_state(state(1), now_s=1.0)
+    assert "refused" not in render(view, 1.5, "m")
+    view.on_state(state(2, refused={"unsigned": 4, "bad_signature": 2}), now_s=1.0)
+    text = render(view, 1.5, "m")
+    assert "refused ground station messages: drone 2: bad_signature 2, unsigned 4" in text
+    assert rows(text)["2"][:3] == ["2", "ok", "patrol"]
