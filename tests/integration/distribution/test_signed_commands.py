@@ -2,7 +2,8 @@
 stub vehicle (real MAVLink, real zenoh sessions on loopback, the key made in the test's tmp
 dir) ignores well-formed abort, return, start, resume and plan offers from a peer without that
 key, a genuine command replayed from another session and one signed too long ago; it obeys a
-genuine signed return."""
+genuine signed return. A drone waiting for its plan with `--gs-key` does not answer an offer
+signed by another key and accepts the genuine one."""
 
 from __future__ import annotations
 
@@ -148,3 +149,30 @@ def test_only_the_ground_station_key_commands_the_drone(
     assert drops["unsigned"] >= 2 * 4 and drops["bad_signature"] >= 2 * 4, drops
     assert drops["replayed"] >= 1 and drops["outside_window"] >= 1, drops
 
+
+
+async def test_a_waiting_drone_given_the_key_ignores_an_outsiders_offer_and_takes_the_genuine(
+    tmp_path: Path,
+    unused_tcp_port_factory: Callable[[], int],
+    unused_udp_port_factory: Callable[[], int],
+) -> None:
+    from groundstation.distribute import DeliveryStatus, distribute
+    from swarmcore.auth import PUBLIC_KEY_FILE
+    from tests.integration.distribution.helpers import Companion
+
+    gs, intruder = gs_signer(tmp_path), memory_signer()
+    plan = synthetic_plan(1, mission=MISSION)
+    gs_port = unused_tcp_port_factory()
+    drone = await Companion.start(1, tmp_path, listen=unused_tcp_port_factory(),
+                                  udp=unused_udp_port_factory(), connect=[gs_port],
+                                  extra=["--gs-key", str(tmp_path / "keys" / PUBLIC_KEY_FILE)])
+    try:
+        async with Bus.open(BusConfig(listen=[ep(gs_port)])) as bus:
+            forged = await distribute(bus, plan, signer=intruder, timeout_s=3, resend_s=0.3)
+            assert forged.timed_out and forged.deliveries[1].status is DeliveryStatus.OFFERED
+            assert not drone.cache.exists()
+            genuine = await distribute(bus, plan, signer=gs, timeout_s=20, resend_s=0.3)
+        assert genuine.ok, genuine.deliveries
+        assert "refused a plan offer" in drone.text() and "bad_signature" in drone.text()
+    finally:
+        await drone.stop()
