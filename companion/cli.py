@@ -147,6 +147,7 @@ async def receive_plan(args: argparse.Namespace, config: AgentConfig) -> Plan:
             bus, config.sysid, timeout_s=args.plan_wait, mission=args.mission,
             cache=plan_cache(args, config), reuse_cached=args.reuse_plan,
             trusted_key=None if args.gs_key is None else read_public_key(args.gs_key),
+            envelope=config.envelope,
         )
     logger.info("plan %s of mission %s (from the %s)", result.digest[:12],
                 result.plan.mission_id, result.source)

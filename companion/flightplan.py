@@ -23,6 +23,7 @@ from shapely.geometry import Polygon
 from companion.config import AgentConfig
 from companion.control import Geofence, PolygonArea
 from companion.mission.types import MissionConfig
+from companion.plancheck import check_plan, refusal_text
 from swarmcore.errors import ConfigError, PlanError, SwarmError
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
 from swarmcore.plan import Plan, Trajectory
@@ -58,6 +59,9 @@ class FlightPlan:
     def build(cls, plan: Plan, config: AgentConfig, vehicle: VehicleHome) -> FlightPlan:
         """Check the home against the plan and build what the drone flies (HomeRefused)."""
         entry = plan.drone(config.sysid)
+        reasons = check_plan(plan, config.sysid, config.envelope, home=vehicle.home)
+        if reasons:  # a plan given with --plan or from the cache meets its first check here
+            raise HomeRefused(refusal_text(reasons))
         home_z_m, home_xy_m = check_home(plan, vehicle)
         keep_in = keep_in_area(plan)
         no_fly = tuple(PolygonArea.from_shapely(Polygon(poly.exterior)) for poly in entry.no_fly)

@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from companion.comms.drone_comms import DroneComms
+from companion.motion import DEFAULT_ENVELOPE, VelocityEnvelope
+from companion.plancheck import check_plan, refusal_text
 from swarmcore.auth import Verifier, parse_public_key
 from swarmcore.bus import Bus, BusError, BusSample, QueueMode
 from swarmcore.errors import ConfigError, PlanError, SwarmError
@@ -71,10 +73,16 @@ class PlanWaitTimeout(SwarmError):
     """No acceptable plan offer arrived in time, and no cached plan to fall back on."""
 
 
-def validate_offer(offer: PlanOffer, sysid: int, trusted_key: str | None = None) -> Plan:
+def validate_offer(
+    offer: PlanOffer,
+    sysid: int,
+    trusted_key: str | None = None,
+    envelope: VelocityEnvelope = DEFAULT_ENVELOPE,
+) -> Plan:
     """The plan an offer carries, if this drone can fly it; PlanRejected(reason) if not. The
     plan returned names `trusted_key` (the key its offer was verified with) as its ground
-    station key; a plan naming another key is rejected."""
+    station key; a plan naming another key is rejected. Its content is checked against the
+    drone's velocity envelope (`companion.plancheck`; the home, once known, at take-off)."""
     if offer.drone_id != sysid:
         raise PlanRejected(f"offer is for drone {offer.drone_id}, this is drone {sysid}")
     try:
@@ -99,7 +107,9 @@ def validate_offer(offer: PlanOffer, sysid: int, trusted_key: str | None = None)
                 f"trusts {trusted_key[:12]}"
             )
         plan = plan.model_copy(update={"ground_station_key": trusted_key})
-    # (the plan's content is checked against this drone's envelope and home: companion.plancheck)
+    reasons = check_plan(plan, sysid, envelope)
+    if reasons:
+        raise PlanRejected(refusal_text(reasons))
     return plan
 
 
@@ -270,6 +280,7 @@ async def wait_for_plan(
     cache: PlanCache | None = None,
     reuse_cached: bool = False,
     trusted_key: str | None = None,
+    envelope: VelocityEnvelope = DEFAULT_ENVELOPE,
 ) -> IntakeResult:
     """Wait up to `timeout_s` for an acceptable plan offer (see the module docstring). The
     plan returned names the ground station key its commands must be signed with."""
@@ -308,7 +319,7 @@ async def wait_for_plan(
                 break  # the subscription was closed under us (the bus is closing)
             offer = verified.offer
             try:
-                plan = validate_offer(offer, sysid, verified.key_hex)
+                plan = validate_offer(offer, sysid, verified.key_hex, envelope)
             except PlanRejected as exc:
                 logger.warning("drone %d: plan offer %s rejected: %s", sysid, offer.digest[:12],
                                exc.reason)

@@ -21,7 +21,7 @@ def make_plan(
         x0 = (sysid - 1) * 200.0
         ring = [(x0, 0.0), (x0 + 200.0, 0.0), (x0 + 200.0, 100.0), (x0, 100.0)]
         trajectory = [
-            (float(i) * 10.0, x0 + (i % 2) * 200.0, (i // 2) * 10.0 % 100.0, altitude_m,
+            (float(i) * 50.0, x0 + (i % 2) * 200.0, (i // 2) * 10.0 % 100.0, altitude_m,
              0.0, 0.0)
             for i in range(knots)
         ]

@@ -128,3 +128,14 @@ def test_cache_save_is_atomic_a_failed_write_keeps_the_old_plan(
         cache.save(make_plan(1, knots=5))
     assert cache.load(1) == old
     assert [p.name for p in tmp_path.iterdir()] == ["plan.yaml"]
+
+
+def test_an_offer_this_drone_cannot_fly_is_refused_with_the_plancheck_reason() -> None:
+    from companion.motion import VelocityEnvelope
+
+    plan = make_plan(2)
+    slow = VelocityEnvelope(max_horizontal_m_s=2.0)  # the plan cruises faster than this airframe
+    with pytest.raises(PlanRejected) as info:
+        validate_offer(make_offer(plan, 1), 1, envelope=slow)
+    assert info.value.reason.startswith("plan refused: ")
+    assert "2.0 m/s" in info.value.reason
