@@ -175,13 +175,14 @@ def test_keys_are_0600_to_the_service_user_and_configs_0640() -> None:
     unit = _unit()
     user, group = unit["User"], unit["Group"]
     companion = load_config(DEPLOY / "companion.yaml", {})
-    config_path = shlex.split(unit["ExecStart"])[shlex.split(unit["ExecStart"]).index("--config")
-                                                  + 1]
+    argv = shlex.split(unit["ExecStart"])
+    config_path, gs_key_path = (argv[argv.index(flag) + 1] for flag in ("--config", "--gs-key"))
     assert companion.signing_key_file is not None
     key = installs[str(companion.signing_key_file)]
     assert (key.mode, key.owner, key.group, key.directory) == (0o600, user, group, False)
-    config = installs[config_path]
-    assert (config.mode, config.owner, config.group) == (0o640, "root", group)
+    for path in (config_path, gs_key_path):
+        config = installs[path]
+        assert (config.mode, config.owner, config.group) == (0o640, "root", group), path
     logs = installs[str(companion.log_dir)]
     assert logs.directory and logs.owner == user and logs.mode & 0o007 == 0
     assert unit["ReadWritePaths"].split() == [str(companion.log_dir)]
@@ -253,8 +254,9 @@ def test_the_unit_is_sandboxed(tmp_path: Path) -> None:
 
 def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Path) -> None:
     """The README's `install` commands run for real, in their order, under umask 000, their
-    destinations moved under tmp_path (owners dropped: the test need not run as root); the key
-    comes in on stdin as in the README's pipe. Only the directories a Debian system has exist
+    destinations moved under tmp_path (owners dropped: the test need not run as root); the
+    MAVLink key comes in on stdin as in the README's pipe, the ground station's public key from
+    the directory they run in. Only the directories a Debian system has exist
     beforehand, so a directory the steps forget to make fails it."""
     tool = shutil.which("install")
     if tool is None:
@@ -262,7 +264,10 @@ def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Pat
     root = tmp_path / "root"
     for system_dir in ("etc/systemd/system", "var/log"):  # what a Debian system has already
         (root / system_dir).mkdir(parents=True)
-    repo = DEPLOY.parent
+    work = tmp_path / "work"  # the repository's deploy/, and the key copied from the laptop
+    work.mkdir()
+    (work / "deploy").symlink_to(DEPLOY)
+    (work / "gs_ed25519.pub").write_text("ab" * 32 + "\n")
     key = b"00" * 32 + b"\n"
     for argv in _readme_commands():
         if argv[0] != "install":
@@ -275,7 +280,7 @@ def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Pat
                 args.append(str(root / word.lstrip("/")))
             else:
                 args.append(word)
-        subprocess.run(["sh", "-c", 'umask 000 && exec "$@"', "sh", tool, *args], cwd=repo,
+        subprocess.run(["sh", "-c", 'umask 000 && exec "$@"', "sh", tool, *args], cwd=work,
                        input=key, check=True, timeout=30)
     for path, (_, _, mode) in _table().items():
         assert (root / path.lstrip("/")).stat().st_mode & 0o7777 == mode, path
