@@ -39,9 +39,6 @@ class OwnershipConfig:
     """Take-control requests allowed per `retake_window_s` after a failsafe hold or a failure."""
     retake_window_s: float = 60.0
     retake_spacing_s: float = 3.0
-    stall_gap_s: float = 0.5
-    """A HOLD seen after a setpoint gap this long (in the last few seconds) is the autopilot's
-    answer to our stall (PX4's COM_OF_LOSS_T is 1 s); a HOLD while we stream is somebody's."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +61,8 @@ class OwnershipInputs:
     stream_gap_s: float  # the longest gap in our setpoint stream over the last few seconds,
     # ongoing included (a failsafe mode shows in the heartbeat up to a second after its cause)
     wants_control: bool  # the mission has an objective for the vehicle to fly
+    stall_hold_gap_s: float | None = None  # a gap this long may make the autopilot hold by
+    # itself (AutopilotStrategy.stall_hold_gap_s); None: its HOLD is always somebody's
     resume: bool = False  # the operator said to take the vehicle back
 
 
@@ -93,7 +92,8 @@ def _observe(
         return state, None  # our own mode changes are under way
     if holder is ControlHolder.COMPANION and mode is not FlightMode.OFFBOARD:
         after_outage = state.link_lost
-        stalled = after_outage or inputs.stream_gap_s >= config.stall_gap_s
+        hold_gap_s = inputs.stall_hold_gap_s
+        stalled = hold_gap_s is not None and (after_outage or inputs.stream_gap_s >= hold_gap_s)
         if mode is FlightMode.HOLD and stalled:
             why = "the link outage" if after_outage else "our setpoint stall"
             state = _hand_over(state, ControlHolder.FAILSAFE, f"failsafe hold after {why}")

@@ -59,6 +59,7 @@ from companion.ownership import step as ownership_step
 from companion.perception.camera import CameraPointing, pointing_along_travel, pointing_at
 from companion.perception.detector import CameraFrame, Detection, Detector
 from companion.progress import Progress, ProgressStatus
+from companion.vehicle.autopilot import strategy_for
 from companion.vehicle.telemetry import VehicleState
 from swarmcore.logrecords import EventRecord, TickRecord
 from swarmcore.plan import Plan, drone_digest
@@ -253,6 +254,8 @@ class Ticker:
                 airborne=v.in_air,
                 stream_gap_s=inputs.stream_gap_s,
                 wants_control=output.objective is not None and not land,
+                stall_hold_gap_s=None if v.autopilot is None
+                else strategy_for(v.autopilot).stall_hold_gap_s,
                 resume=resume,
             ),
             self.ownership_config,

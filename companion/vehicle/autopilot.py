@@ -186,6 +186,9 @@ class AutopilotStrategy(ABC):
     """Telemetry this stack needs asked for beyond the common set (Hz)."""
     setpoint_before_offboard: bool = False
     """The stack accepts OFFBOARD only with a setpoint already streaming (PX4)."""
+    stall_hold_gap_s: float | None = None
+    """A setpoint gap this long may make the stack switch to HOLD by itself (its answer to our
+    stalled stream); None: a stalled stream never changes the mode, so a HOLD is somebody's."""
     force_arm_magic: float = 21196.0
     """ARM_DISARM param2 that skips the pre-arm checks when arming (tests only)."""
     force_disarm_magic: float = 21196.0
@@ -233,6 +236,8 @@ class Px4(AutopilotStrategy):
 
     autopilot = Autopilot.PX4
     setpoint_before_offboard = True
+    stall_hold_gap_s = 0.8  # COM_OF_LOSS_T (1 s, deploy/px4-params.txt) less 0.2 s of jitter;
+    # then COM_OBL_RC_ACT, which deploy/ sets to Hold
 
     def decode_mode(self, custom_mode: int) -> FlightMode:
         return _decode_px4(custom_mode)
@@ -274,6 +279,7 @@ class ArduCopter(AutopilotStrategy):
     (a velocity target ends the take-off). EKF_STATUS_REPORT tells whether it has a position."""
 
     autopilot = Autopilot.ARDUPILOT
+    # stall_hold_gap_s stays None: on GUID_TIMEOUT ArduCopter stops but stays in GUIDED
     extra_rates_hz: Mapping[str, float] = {"EKF_STATUS_REPORT": 2.0}
     force_arm_magic = 2989.0  # AP_Arming: 2989 forces arming, 21196 forces disarming
     takeoff_wait_s = 60.0

@@ -16,11 +16,12 @@ from companion.ownership import (
     step,
     took_control,
 )
-from companion.vehicle.autopilot import FlightMode
+from companion.vehicle.autopilot import ArduCopter, FlightMode, Px4
 from swarmcore.wire import ControlHolder
 
 CONFIG = OwnershipConfig(max_retakes=3, retake_window_s=60.0, retake_spacing_s=3.0)
 M = FlightMode
+PX4_HOLD_GAP_S = Px4.stall_hold_gap_s
 
 
 def tick(
@@ -33,10 +34,13 @@ def tick(
     airborne: bool = True,
     wants: bool = True,
     resume: bool = False,
+    hold_gap_s: float | None = PX4_HOLD_GAP_S,
 ) -> tuple[OwnershipState, bool, ControlHolder]:
+    """One tick against PX4 unless `hold_gap_s` says otherwise."""
     state, out = step(
         state,
-        OwnershipInputs(t_s, link_ok, mode, airborne, gap_s, wants, resume),
+        OwnershipInputs(t_s, link_ok, mode, airborne, gap_s, wants,
+                        stall_hold_gap_s=hold_gap_s, resume=resume),
         CONFIG,
     )
     return state, out.request_take_control, out.holder
@@ -77,6 +81,25 @@ def test_our_own_stall_is_retaken_bounded_and_spaced() -> None:
             state = took_control(state, ok=False)
     assert len(requests) == CONFIG.max_retakes
     assert all(b - a >= CONFIG.retake_spacing_s - 1e-9 for a, b in itertools.pairwise(requests))
+
+
+def test_a_hold_after_a_gap_too_short_for_px4s_failsafe_is_somebodys() -> None:
+    """A busy companion's 0.6 s gap is under COM_OF_LOSS_T: PX4 did not hold because of it."""
+    state = flying()
+    state, asked, holder = tick(state, 10.0, M.HOLD, gap_s=0.6)
+    assert holder is ControlHolder.PILOT and not asked
+
+
+@pytest.mark.parametrize("outage", [False, True])
+def test_on_ardupilot_a_hold_is_never_our_stall(outage: bool) -> None:
+    """ArduCopter stops in GUIDED on GUID_TIMEOUT and never switches to LOITER for a stalled
+    stream or a lost link: a LOITER after either is a pilot's or a ground station's."""
+    state = flying()
+    if outage:
+        state, _, _ = tick(state, 5.0, M.OFFBOARD, link_ok=False, hold_gap_s=None)
+    state, asked, holder = tick(state, 10.0, M.HOLD, gap_s=5.0, hold_gap_s=None)
+    assert holder is ControlHolder.PILOT and not asked
+    assert ArduCopter.stall_hold_gap_s is None
 
 
 def test_a_retaken_failsafe_goes_back_to_the_companion() -> None:
