@@ -136,11 +136,13 @@ class QueueMode(StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class BusSample:
-    """A sample as received: its key, its payload bytes, and whether it was put or deleted."""
+    """A sample as received: its key, its payload bytes, whether it was put or deleted, and the
+    attachment it carried (swarmcore.nodeauth puts the sender's tags there)."""
 
     key: str
     payload: bytes
     deleted: bool = False
+    attachment: bytes | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -293,7 +295,8 @@ def _bridge(
 def _to_bus_sample(sample: zenoh.Sample) -> BusSample:
     deleted = sample.kind == zenoh.SampleKind.DELETE
     payload = b"" if deleted else sample.payload.to_bytes()
-    return BusSample(str(sample.key_expr), payload, deleted)
+    attachment = None if sample.attachment is None else sample.attachment.to_bytes()
+    return BusSample(str(sample.key_expr), payload, deleted, attachment)
 
 
 def _identity(sample: BusSample) -> BusSample:
@@ -343,9 +346,12 @@ class Bus:
         if self._closed:
             raise BusError("the bus is closed")
 
-    def put(self, key: str, payload: bytes, *, express: bool = False) -> None:
-        """Publish `payload` on `key` (a declared publisher per key, reused). Does not block
-        (congestion control DROP). Raises BusError if the bus is closed or zenoh refuses."""
+    def put(
+        self, key: str, payload: bytes, *, express: bool = False, attachment: bytes | None = None
+    ) -> None:
+        """Publish `payload` (with `attachment`, if any) on `key` (a declared publisher per key,
+        reused). Does not block (congestion control DROP). Raises BusError if the bus is closed
+        or zenoh refuses."""
         self._check_open()
         try:
             publisher = self._publishers.get(key)
@@ -354,7 +360,7 @@ class Bus:
                     key, congestion_control=zenoh.CongestionControl.DROP, express=express
                 )
                 self._publishers[key] = publisher
-            publisher.put(payload)
+            publisher.put(payload, attachment=attachment)
         except zenoh.ZError as exc:
             raise BusError(f"cannot publish on {key}: {exc}") from exc
 
