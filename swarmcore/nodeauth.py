@@ -1,0 +1,236 @@
+"""What drones publish, authenticated per sender: node keys and pairwise tags.
+
+Every node has its own X25519 key pair: the ground station is node 0 (`gs_x25519.key`), drone N
+is node N (`droneN_x25519.key`), made by `groundstation keys add-drone N` (or by `distribute` for
+the drones of a plan that have none yet). The plan lists every node's public key
+(`Plan.node_keys`, inside the ground station's signed offer).
+
+Each pair of nodes (i, j) derives the same 32-byte key from its static keys,
+
+    K_ij = HKDF-SHA256(X25519(private_i, public_j), info = DOMAIN | mission | min(i,j) | max(i,j))
+
+and a node publishing `payload` on `key_expr` puts in the sample's attachment one tag for every
+other node of the plan:
+
+    attachment = VERSION | (j, HMAC-SHA256(K_ij, DOMAIN | key_expr | 0x00 | payload)[:16]) ...
+
+Receiver j checks the tag addressed to it. Only i and j hold K_ij, so nobody else, a teammate
+included, can make i's tag for j: a drone cannot speak as another drone, an outsider cannot speak
+at all, and a tag made for one key expression does not fit another. The sender's `seq` (its wall
+clock in microseconds, strictly increasing) is inside the payload: the receiver refuses a message
+signed more than `WINDOW_S` from its own clock, and a state whose `seq` is not above the last one
+(a replay).
+
+Why tags and not an Ed25519 signature per message: at 20 drones a companion receives 190 states a
+second. One Ed25519 verification costs 60-120 us here (`cryptography`, OpenSSL), 11-23 ms of CPU a
+second, a fifth to a third of what the whole companion uses (0.06-0.07 cores, docs/benchmarks.md);
+an HMAC costs about a microsecond. The price: a tag proves the sender to its receiver only, not to
+a third party, which is all a receiver needs. `bench/bench_agent.py --auth` measures both.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import os
+import stat
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey, X25519PublicKey
+from cryptography.hazmat.primitives.kdf.hkdf import HKDF
+
+from swarmcore.errors import ConfigError
+from swarmcore.wire import GROUND_STATION_ID, DropReason
+
+DOMAIN = b"sar-swarm/node-tag/v1\n"
+VERSION = 1
+TAG_BYTES = 16
+WINDOW_S = 30.0
+"""A tagged message is accepted within this many seconds of its sender's clock (either way)."""
+
+
+# -- key files -------------------------------------------------------------------------------
+
+
+def node_key_name(node_id: int) -> str:
+    """The private key file's name of node `node_id` (0: the ground station)."""
+    return "gs_x25519.key" if node_id == GROUND_STATION_ID else f"drone{node_id}_x25519.key"
+
+
+def public_hex(key: X25519PublicKey) -> str:
+    return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
+
+
+def parse_node_public_key(text: str, source: str = "node key") -> X25519PublicKey:
+    """An X25519 public key from 64 hex digits; ConfigError (one line) if it is not one."""
+    try:
+        raw = bytes.fromhex(text.strip())
+    except ValueError:
+        raise ConfigError(f"{source}: not hex (expected 64 hex digits)") from None
+    if len(raw) != 32:
+        raise ConfigError(f"{source}: {len(raw)} bytes, an X25519 public key has 32")
+    return X25519PublicKey.from_public_bytes(raw)
+
+
+def generate_node_key(key_dir: Path, node_id: int, *, force: bool = False) -> str:
+    """A new key pair for `node_id` in `key_dir` (private 0600, `<name>.pub` beside it); its
+    public key (hex). ConfigError if the private key exists and not `force`."""
+    private = key_dir / node_key_name(node_id)
+    if private.exists() and not force:
+        raise ConfigError(f"{private} exists: keep it, or give --force to replace it")
+    key_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
+    key = X25519PrivateKey.generate()
+    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                            serialization.NoEncryption())
+    tmp = private.with_name(private.name + ".tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        os.fchmod(fd, 0o600)
+        os.write(fd, pem)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, private)
+    public = public_hex(key.public_key())
+    private.with_suffix(".pub").write_text(public + "\n")
+    return public
+
+
+def node_public_key(key_dir: Path, node_id: int) -> str | None:
+    """The public key (hex) of `node_id` in `key_dir`, None if it has none yet."""
+    path = (key_dir / node_key_name(node_id)).with_suffix(".pub")
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
+    return public_hex(parse_node_public_key(text, str(path)))
+
+
+def ensure_node_keys(key_dir: Path, node_ids: Iterable[int]) -> tuple[dict[int, str], list[int]]:
+    """The public keys of `node_ids` in `key_dir`, made for those without one: (keys, made)."""
+    keys: dict[int, str] = {}
+    made: list[int] = []
+    for node_id in sorted(set(node_ids)):
+        public = node_public_key(key_dir, node_id)
+        if public is None:
+            public = generate_node_key(key_dir, node_id)
+            made.append(node_id)
+        keys[node_id] = public
+    return keys, made
+
+
+def load_node_key(path: Path) -> X25519PrivateKey:
+    """The X25519 private key in `path`; ConfigError if missing, unreadable or readable by
+    group or others."""
+    try:
+        mode = path.stat().st_mode
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"no node key {path}: make it with `groundstation keys add-drone N` "
+                          "and copy it to the drone (0600)") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read the node key {path}: {exc.strerror}") from None
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise ConfigError(f"{path} is accessible by group or others (mode "
+                          f"{stat.S_IMODE(mode):04o}): chmod 600 {path}")
+    try:
+        key = serialization.load_pem_private_key(data, password=None)
+    except (ValueError, TypeError):
+        raise ConfigError(f"{path} is not a PEM private key") from None
+    if not isinstance(key, X25519PrivateKey):
+        raise ConfigError(f"{path} is not an X25519 key")
+    return key
+
+
+# -- tags ------------------------------------------------------------------------------------
+
+
+def _pair_key(own: X25519PrivateKey, own_id: int, peer: X25519PublicKey, peer_id: int,
+              mission_id: str) -> bytes:
+    low, high = sorted((own_id, peer_id))
+    info = DOMAIN + mission_id.encode() + bytes((low, high))
+    return HKDF(algorithm=hashes.SHA256(), length=32, salt=None, info=info).derive(
+        own.exchange(peer)
+    )
+
+
+def _mac(pair_key: bytes, key_expr: str, payload: bytes) -> bytes:
+    body = DOMAIN + key_expr.encode() + b"\x00" + payload
+    return hmac.new(pair_key, body, hashlib.sha256).digest()[:TAG_BYTES]
+
+
+class NodeAuth:
+    """One node's pairwise keys with every other node of a plan: tags what it publishes,
+    checks what it receives (thread-safe: nothing changes after construction)."""
+
+    def __init__(self, private_key: X25519PrivateKey, node_id: int, mission_id: str,
+                 node_keys: Mapping[int, str]) -> None:
+        own_public = public_hex(private_key.public_key())
+        listed = node_keys.get(node_id)
+        if listed is not None and listed != own_public:
+            raise ConfigError(f"the plan lists another key for node {node_id} ({listed[:12]}) "
+                              f"than this node's ({own_public[:12]}): wrong --node-key?")
+        self.node_id = node_id
+        self._pairs = {
+            peer_id: _pair_key(private_key, node_id, parse_node_public_key(pub), peer_id,
+                               mission_id)
+            for peer_id, pub in node_keys.items() if peer_id != node_id
+        }
+        self._header = bytes((VERSION,))
+
+    @property
+    def peers(self) -> frozenset[int]:
+        return frozenset(self._pairs)
+
+    def tag(self, key_expr: str, payload: bytes) -> bytes:
+        """The attachment for `payload` published on `key_expr`: a tag for every other node."""
+        parts = [self._header]
+        for peer_id, pair_key in self._pairs.items():
+            parts.append(bytes((peer_id,)))
+            parts.append(_mac(pair_key, key_expr, payload))
+        return b"".join(parts)
+
+    def check(self, sender: int, key_expr: str, payload: bytes,
+              attachment: bytes | None) -> DropReason | None:
+        """None if `payload` on `key_expr` carries `sender`'s valid tag for this node."""
+        pair_key = self._pairs.get(sender)
+        if pair_key is None:
+            return DropReason.NO_TRUSTED_KEY
+        if not attachment:
+            return DropReason.UNSIGNED
+        if attachment[0] != VERSION or (len(attachment) - 1) % (TAG_BYTES + 1):
+            return DropReason.MALFORMED_SIGNATURE
+        step = TAG_BYTES + 1
+        for at in range(1, len(attachment), step):
+            if attachment[at] == self.node_id:
+                tag = attachment[at + 1:at + step]
+                if hmac.compare_digest(tag, _mac(pair_key, key_expr, payload)):
+                    return None
+                return DropReason.BAD_SIGNATURE
+        return DropReason.UNSIGNED
+
+
+class SeqClock:
+    """Sequence numbers from the wall clock in microseconds, strictly increasing (so a restarted
+    sender goes on above its last one)."""
+
+    def __init__(self, wall: Callable[[], float] = time.time) -> None:
+        self._wall = wall
+        self._last = 0
+        self._lock = threading.Lock()
+
+    def next(self) -> int:
+        with self._lock:
+            self._last = max(self._last + 1, int(self._wall() * 1e6))
+            return self._last
+
+
+def seq_in_window(seq: int, now_unix_s: float, window_s: float = WINDOW_S) -> bool:
+    """Whether a `SeqClock` sequence number was taken within `window_s` of `now_unix_s`."""
+    return abs(seq / 1e6 - now_unix_s) <= window_s
