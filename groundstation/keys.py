@@ -78,6 +78,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
                        help=f"the key directory (default {default_key_dir()})")
     drone.add_argument("--force", action="store_true", help="replace the drone's key")
     drone.set_defaults(func=run_add_drone)
+    from groundstation.certs import add_cert_actions  # the TLS CA and node certificates
+    add_cert_actions(sub)
 
 
 def run_init(args: argparse.Namespace) -> int:

@@ -15,6 +15,12 @@ Defaults never leave the machine: peer mode, multicast scouting off, listening o
 tcp/127.0.0.1 only (an ephemeral port unless told). Field set-ups are configured from a file
 (`BusConfig.from_file`), see docs/comms.md.
 
+Security is zenoh's own: `BusConfig.tls` (`TlsConfig`) puts every link on TLS with mutual
+authentication (a peer without a certificate of the swarm's CA is refused in the handshake), and
+`BusConfig.access_control` (`SwarmAccess`) has zenoh filter what each peer may publish by the
+common name of its certificate (`swarm_access_control`): a drone only its own keys, the ground
+station (`gs`) everything of the mission. Denied messages are dropped by the receiver (ingress).
+
     async with Bus.open(BusConfig(listen=["tcp/127.0.0.1:7447"])) as bus:
         bus.put("sar/m1/drone/1/state", payload)
         async with bus.subscribe("sar/m1/drone/*/state", QueueMode.LATEST) as sub:
@@ -28,6 +34,8 @@ import asyncio
 import contextlib
 import json
 import logging
+import os
+import stat
 import threading
 from collections import OrderedDict
 from collections.abc import AsyncIterator, Callable
@@ -38,9 +46,12 @@ from types import TracebackType
 from typing import Any, Generic, Literal, Self, TypeVar
 
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from cryptography import x509
+from cryptography.hazmat.primitives import serialization
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from swarmcore.errors import ConfigError, SwarmError
+from swarmcore.wire import Channel, Keys
 from swarmcore.yamlfile import read_mapping, validated
 
 logger = logging.getLogger(__name__)
@@ -50,6 +61,153 @@ T = TypeVar("T")
 
 class BusError(SwarmError):
     """The bus could not be opened or used."""
+
+
+GROUND_STATION_NAME = "gs"
+"""The common name of the ground station's certificate (and its liveliness key's node)."""
+
+DRONE_OWN_CHANNELS = (Channel.STATE, Channel.ALERT, Channel.PLAN_ACK)
+"""What a drone publishes under its own key, `sar/<m>/drone/<id>/<channel>`; the rest of the
+mission's keys (plans, commands) only the ground station may put."""
+
+
+def drone_common_name(drone_id: int) -> str:
+    """The common name of drone `drone_id`'s certificate: `drone3`."""
+    return f"drone{drone_id}"
+
+
+class TlsConfig(BaseModel):
+    """zenoh's TLS transport: this node's certificate and key, the swarm's CA, mutual auth."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    ca_certificate: Path = Field(description="the swarm's CA certificate (PEM): peers must be "
+                                             "signed by it")
+    certificate: Path = Field(description="this node's certificate (PEM), signed by the CA")
+    private_key: Path = Field(description="this node's private key (PEM, PKCS#8, mode 0600)")
+    mutual: bool = Field(default=True, description="mutual TLS: refuse peers without a "
+                                                   "certificate of the CA (zenoh enable_mtls)")
+    verify_name: bool = Field(
+        default=True,
+        description="check that a peer's certificate names the address connected to (its SAN)",
+    )
+
+    def resolved(self, base: Path) -> TlsConfig:
+        """The same with relative paths taken from `base` (a configuration file's folder)."""
+        return self.model_copy(update={
+            name: base / path for name in ("ca_certificate", "certificate", "private_key")
+            if not (path := getattr(self, name)).is_absolute()
+        })
+
+    def checked(self) -> None:
+        """ConfigError (one line) unless the three files are there, readable and PEM, and the
+        private key is not readable by group or others."""
+        for what, path in (("CA certificate", self.ca_certificate),
+                           ("certificate", self.certificate)):
+            data = _read(path, f"TLS {what}")
+            try:
+                x509.load_pem_x509_certificates(data)
+            except ValueError:
+                raise ConfigError(f"TLS {what} {path} is not a PEM certificate") from None
+        data = _read(self.private_key, "TLS private key")
+        mode = os.stat(self.private_key).st_mode
+        if mode & (stat.S_IRWXG | stat.S_IRWXO):
+            raise ConfigError(f"TLS private key {self.private_key} is accessible by group or "
+                              f"others (mode {stat.S_IMODE(mode):04o}): chmod 600 it")
+        try:
+            serialization.load_pem_private_key(data, password=None)
+        except (ValueError, TypeError):
+            raise ConfigError(f"TLS private key {self.private_key} is not an unencrypted PEM "
+                              "private key") from None
+
+    def to_zenoh(self) -> dict[str, Any]:
+        """zenoh's `transport/link/tls` section (the same certificate to listen and connect)."""
+        return {
+            "root_ca_certificate": str(self.ca_certificate),
+            "listen_certificate": str(self.certificate),
+            "listen_private_key": str(self.private_key),
+            "connect_certificate": str(self.certificate),
+            "connect_private_key": str(self.private_key),
+            "enable_mtls": self.mutual,
+            "verify_name_on_connect": self.verify_name,
+        }
+
+
+def _read(path: Path, what: str) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read the {what} {path}: {exc.strerror}") from None
+
+
+class SwarmAccess(BaseModel):
+    """Who may publish what (`swarm_access_control`), by certificate common name. Needs `tls`."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    drone_ids: list[int] = Field(min_length=1, description="the swarm's drones (certificates "
+                                                          "`drone<id>`); others may publish "
+                                                          "nothing")
+    mission_id: str | None = Field(
+        default=None, description="the mission whose keys are allowed (None: any mission)"
+    )
+
+    @field_validator("drone_ids")
+    @classmethod
+    def _check_ids(cls, ids: list[int]) -> list[int]:
+        if any(i < 1 for i in ids) or len(set(ids)) != len(ids):
+            raise ValueError("drone ids must be distinct and at least 1")
+        return ids
+
+    @field_validator("mission_id")
+    @classmethod
+    def _check_mission(cls, mission_id: str | None) -> str | None:
+        if mission_id is not None:
+            Keys(mission_id)  # ValueError if it is not a key segment
+        return mission_id
+
+
+def swarm_access_control(mission_id: str | None, drone_ids: list[int]) -> dict[str, Any]:
+    """zenoh's `access_control` section for a swarm: the certificate of drone N (common name
+    `drone<N>`) may put and declare liveliness only on its own keys (`sar/<m>/drone/N/state`,
+    `alert`, `plan_ack`, `sar/<m>/alive/N`); the ground station's (`gs`) on every key of the
+    mission (plans, `cmd`, its `alive/gs`). Everyone may subscribe and query the mission's keys.
+
+    Publications are checked as they come in (`ingress`), against the certificate of the peer
+    they came from: a sender's own rules are of no help against a sender that is not ours. What
+    this node sends goes to every subject (`egress` allowed). Everything else (other keys, other
+    certificates) is denied. `mission_id` None allows every mission (`sar/*/...`).
+    """
+    root = Keys(mission_id).root if mission_id is not None else "sar/*"
+    publish = ["put", "delete", "liveliness_token"]
+    watch = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query",
+             "reply"]
+    rules: list[dict[str, Any]] = [
+        {"id": "watch", "messages": watch, "flows": ["ingress", "egress"], "permission": "allow",
+         "key_exprs": [f"{root}/**"]},
+        {"id": "send", "messages": publish, "flows": ["egress"], "permission": "allow",
+         "key_exprs": [f"{root}/**"]},
+        {"id": "gs_publishes", "messages": publish, "flows": ["ingress"], "permission": "allow",
+         "key_exprs": [f"{root}/**"]},
+    ]
+    subjects: list[dict[str, Any]] = [
+        {"id": GROUND_STATION_NAME, "cert_common_names": [GROUND_STATION_NAME]}
+    ]
+    policies: list[dict[str, Any]] = [
+        {"id": "gs_publishes", "rules": ["gs_publishes"], "subjects": [GROUND_STATION_NAME]}
+    ]
+    for drone_id in sorted(drone_ids):
+        name = drone_common_name(drone_id)
+        own = [f"{root}/drone/{drone_id}/{channel.value}" for channel in DRONE_OWN_CHANNELS]
+        rules.append({"id": f"{name}_publishes", "messages": publish, "flows": ["ingress"],
+                      "permission": "allow", "key_exprs": [*own, f"{root}/alive/{drone_id}"]})
+        subjects.append({"id": name, "cert_common_names": [name]})
+        policies.append({"id": f"{name}_publishes", "rules": [f"{name}_publishes"],
+                         "subjects": [name]})
+    policies.append({"id": "everyone", "rules": ["watch", "send"],
+                     "subjects": [subject["id"] for subject in subjects]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
 
 
 class BusConfig(BaseModel):
@@ -82,6 +240,12 @@ class BusConfig(BaseModel):
         gt=0,
         description="link lease: a frozen peer is declared gone after it (zenoh: 10 s)",
     )
+    tls: TlsConfig | None = Field(
+        default=None, description="TLS with mutual authentication on every link (tls/ endpoints)"
+    )
+    access_control: SwarmAccess | None = Field(
+        default=None, description="what each certificate may publish (needs `tls`)"
+    )
     extra: dict[str, Any] = Field(
         default_factory=dict, description="further zenoh settings, path -> value (json5 paths)"
     )
@@ -95,17 +259,42 @@ class BusConfig(BaseModel):
                 raise ValueError(f"endpoint {endpoint!r} is not PROTO/ADDRESS:PORT")
         return endpoints
 
+    @model_validator(mode="after")
+    def _check_security(self) -> Self:
+        if self.tls is not None:
+            plain = [e for e in [*self.listen, *self.connect] if not e.startswith("tls/")]
+            if plain:
+                raise ValueError(f"with tls every endpoint is tls/ADDRESS:PORT, not {plain[0]}")
+        if self.access_control is not None and self.tls is None:
+            raise ValueError("access_control names peers by their certificates: it needs tls")
+        return self
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> BusConfig:
         return validated(cls, data, "bus configuration")
 
     @classmethod
     def from_file(cls, path: str | Path) -> BusConfig:
-        """A YAML (or JSON) file holding these fields, optionally under a top-level `bus:` key."""
+        """A YAML (or JSON) file holding these fields, optionally under a top-level `bus:` key.
+        Relative certificate paths are taken from the file's folder."""
         data = read_mapping(path, "bus configuration")
         if isinstance(data.get("bus"), dict):
             data = data["bus"]
-        return cls.from_dict(data)
+        config = cls.from_dict(data)
+        if config.tls is not None:
+            config = config.model_copy(update={"tls": config.tls.resolved(Path(path).parent)})
+        return config
+
+    def secured(self, tls: TlsConfig, access_control: SwarmAccess | None) -> BusConfig:
+        """The same with `tls` and `access_control`, its tcp/ endpoints turned into tls/."""
+        def to_tls(endpoints: list[str]) -> list[str]:
+            return [f"tls/{e.removeprefix('tcp/')}" for e in endpoints]
+
+        return BusConfig.model_validate({
+            **self.model_dump(exclude={"tls", "access_control"}),
+            "listen": to_tls(self.listen), "connect": to_tls(self.connect),
+            "tls": tls, "access_control": access_control,
+        })
 
     def to_zenoh(self) -> zenoh.Config:
         config = zenoh.Config()
@@ -120,6 +309,14 @@ class BusConfig(BaseModel):
             settings["scouting/multicast/interface"] = self.multicast_interface
         if self.lease_ms is not None:
             settings["transport/link/tx/lease"] = self.lease_ms
+        if self.tls is not None:
+            self.tls.checked()
+            settings["transport/link/tls"] = self.tls.to_zenoh()
+            settings["transport/link/protocols"] = ["tls"]  # no plain link, even by scouting
+        if self.access_control is not None:
+            settings["access_control"] = swarm_access_control(
+                self.access_control.mission_id, self.access_control.drone_ids
+            )
         settings.update(self.extra)
         for path, value in settings.items():
             try:
