@@ -171,7 +171,9 @@ def swarm_access_control(mission_id: str | None, drone_ids: list[int]) -> dict[s
     """zenoh's `access_control` section for a swarm: the certificate of drone N (common name
     `drone<N>`) may put and declare liveliness only on its own keys (`sar/<m>/drone/N/state`,
     `alert`, `plan_ack`, `sar/<m>/alive/N`); the ground station's (`gs`) on every key of the
-    mission (plans, `cmd`, its `alive/gs`). Everyone may subscribe and query the mission's keys.
+    mission (plans, `cmd`, its `alive/gs`). Every certificate of the list may subscribe to and
+    query anything under `sar/` (zenoh refuses a subscription whose key expression is wider than
+    the rule's: a companion waiting for its first plan subscribes to `sar/*/drone/N/plan`).
 
     Publications are checked as they come in (`ingress`), against the certificate of the peer
     they came from: a sender's own rules are of no help against a sender that is not ours. What
@@ -184,7 +186,7 @@ def swarm_access_control(mission_id: str | None, drone_ids: list[int]) -> dict[s
              "reply"]
     rules: list[dict[str, Any]] = [
         {"id": "watch", "messages": watch, "flows": ["ingress", "egress"], "permission": "allow",
-         "key_exprs": [f"{root}/**"]},
+         "key_exprs": ["sar/**"]},
         {"id": "send", "messages": publish, "flows": ["egress"], "permission": "allow",
          "key_exprs": [f"{root}/**"]},
         {"id": "gs_publishes", "messages": publish, "flows": ["ingress"], "permission": "allow",

@@ -162,3 +162,17 @@ async def test_only_the_ground_stations_certificate_may_command(
             assert b"forged" not in received.payloads()
             assert received.payloads(KEYS.drone(1, Channel.PLAN)) == [b"genuine plan"]
 
+
+async def test_a_drone_waiting_for_any_missions_plan_gets_it(
+    swarm: dict[str, NodeFiles], unused_tcp_port_factory: Callable[[], int],
+) -> None:
+    """A companion waiting for its first plan subscribes to sar/*/drone/N/plan: wider than the
+    mission's keys, and still allowed (zenoh refuses a subscription wider than its rule)."""
+    port = unused_tcp_port_factory()
+    async with (
+        Bus.open(secure(swarm["gs"], listen=port)) as gs,
+        Bus.open(secure(swarm["drone1"], connect=(port,))) as drone1,
+    ):
+        plans = Received(drone1.subscribe("sar/*/drone/1/plan", QueueMode.FIFO))
+        await plans.deliver(gs, KEYS.drone(1, Channel.PLAN), b"plan", timeout_s=5.0)
+

@@ -45,7 +45,7 @@ def test_a_drone_may_publish_only_its_own_keys_and_the_ground_station_the_missio
         rules = _rules_for(acl, subject)
         ingress_puts = [r for r in rules if "put" in r["messages"] and "ingress" in r["flows"]]
         assert all("liveliness_token" in r["messages"] for r in ingress_puts)
-        assert any("declare_subscriber" in r["messages"] and r["key_exprs"] == ["sar/m1/**"]
+        assert any("declare_subscriber" in r["messages"] and r["key_exprs"] == ["sar/**"]
                    for r in rules), subject
         assert any(r["flows"] == ["egress"] and "put" in r["messages"] for r in rules), subject
 
@@ -53,7 +53,7 @@ def test_a_drone_may_publish_only_its_own_keys_and_the_ground_station_the_missio
 def test_any_mission_when_none_is_named() -> None:
     acl = swarm_access_control(None, [3])
     keys = {k for r in acl["rules"] for k in r["key_exprs"]}
-    assert "sar/*/drone/3/state" in keys and "sar/*/**" in keys
+    assert "sar/*/drone/3/state" in keys and "sar/*/**" in keys and "sar/**" in keys
 
 
 def test_zenoh_takes_the_secure_configuration(drone1: NodeFiles) -> None:
