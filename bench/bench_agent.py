@@ -46,6 +46,16 @@ the old way with the slow files (each record written and flushed by the loop its
 most): the loop's tick intervals, the records found in the file after close, the drops, and how
 long close took.
 
+Part 4, the cost of authenticating teammates (swarmcore.nodeauth; `--auth-only` runs just this,
+`--skip-auth` leaves it out): in this process, a real `DroneState` as a companion publishes it
+(encoded, 400-odd bytes) tagged for N-1 teammates and the ground station (`NodeAuth.tag`) and
+checked by a receiver (`NodeAuth.check`), each timed over `--auth-n` repetitions (best of 5
+rounds, so a busy machine inflates it least), beside an Ed25519 signature verification of the
+same bytes for comparison. Per companion at N drones (states at 10 Hz): (N-1)*10 checks and 10
+tags a second; their CPU is compared with `--companion-cpu`, the cores one companion uses at that
+swarm size (measured by bench_swarm.py; the default is the 20-drone figure of
+docs/benchmarks.md).
+
 Every run is bounded in wall time and stops every process it started (ProcessGroup / Simulation),
 also on failure. Prints Markdown tables.
 """
@@ -55,6 +65,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import functools
 import json
 import math
 import os
@@ -648,6 +659,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skip-log-loop", action="store_true", help="no in-process log cases")
     p.add_argument("--skip-ticks", action="store_true", help="only the latency part")
     p.add_argument("--skip-probes", action="store_true", help="only the tick part")
+    p.add_argument("--skip-auth", action="store_true", help="no authentication-cost part")
+    p.add_argument("--auth-only", action="store_true", help="only the authentication cost")
+    p.add_argument("--auth-sizes", type=_ints, default=[5, 10, 20, 50],
+                   help="swarm sizes for the authentication cost (default 5,10,20,50)")
+    p.add_argument("--auth-n", type=int, default=20000,
+                   help="checks timed per round (default 20000)")
+    p.add_argument("--companion-cpu", type=float, default=0.07,
+                   help="cores one companion uses at that size (default 0.07: 20 drones, "
+                   "docs/benchmarks.md)")
     p.add_argument("--keep", type=Path, help="keep the runs' logs in this (new) directory")
     # the probe process itself (internal)
     p.add_argument("--probe", type=int, help=argparse.SUPPRESS)
@@ -683,11 +703,81 @@ def resolve(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
+def _best_us(fn: Any, n: int, rounds: int = 5) -> float:
+    """The best of `rounds` mean times of `fn()` over `n` calls, in microseconds."""
+    best = math.inf
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best * 1e6
+
+
+def run_auth_cost(sizes: list[int], n: int, companion_cpu: float) -> list[dict[str, Any]]:
+    """Tag and check costs per message and their share of a companion's CPU (see Part 4)."""
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+    from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey
+
+    from swarmcore.nodeauth import NodeAuth, public_hex
+    from swarmcore.wire import Channel, DroneState, Keys, Phase, encode
+
+    keys = Keys(PROBE_MISSION)
+    rows = []
+    for size in sizes:
+        private = {node: X25519PrivateKey.generate() for node in range(size + 1)}  # 0 = GS
+        public = {node: public_hex(k.public_key()) for node, k in private.items()}
+        sender = NodeAuth(private[1], 1, PROBE_MISSION, public)
+        receiver = NodeAuth(private[2], 2, PROBE_MISSION, public)
+        key = keys.drone(1, Channel.STATE)
+        payload = encode(DroneState(
+            sender=1, seq=int(time.time() * 1e6), t_s=12.5, x_m=123.4, y_m=-56.7, z_m=20.0,
+            yaw_rad=0.3, vx_m_s=4.9, vy_m_s=0.2, vz_m_s=0.0, phase=Phase.PATROL,
+            battery_frac=0.8, refused={"unsigned": 3}))
+        attachment = sender.tag(key, payload)
+        assert receiver.check(1, key, payload, attachment) is None
+        ed_key = Ed25519PrivateKey.generate()
+        signature = ed_key.sign(payload)
+        ed_public = ed_key.public_key()
+        tag_us = _best_us(functools.partial(sender.tag, key, payload), max(1, n // size))
+        check_us = _best_us(functools.partial(receiver.check, 1, key, payload, attachment), n)
+        ed_us = _best_us(functools.partial(ed_public.verify, signature, payload),
+                         max(1, n // 10))
+        checks_per_s = (size - 1) * PROBE_RATE_HZ
+        auth_cores = (checks_per_s * check_us + PROBE_RATE_HZ * tag_us) * 1e-6
+        ed_cores = checks_per_s * ed_us * 1e-6
+        rows.append({
+            "drones": size, "payload_bytes": len(payload), "attachment_bytes": len(attachment),
+            "tag_us": tag_us, "check_us": check_us, "ed25519_verify_us": ed_us,
+            "checks_per_s": checks_per_s, "auth_cores": auth_cores, "ed25519_cores": ed_cores,
+            "share": auth_cores / companion_cpu, "ed25519_share": ed_cores / companion_cpu,
+        })
+    return rows
+
+
+def auth_table(rows: list[dict[str, Any]], companion_cpu: float) -> str:
+    lines = [
+        "| drones | payload B | tags B | tag us | check us | Ed25519 verify us | checks/s | "
+        f"auth CPU (share of {companion_cpu:g} cores) | Ed25519 instead (share) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['drones']} | {r['payload_bytes']} | {r['attachment_bytes']} | "
+            f"{r['tag_us']:.1f} | {r['check_us']:.2f} | {r['ed25519_verify_us']:.1f} | "
+            f"{r['checks_per_s']:g} | {r['auth_cores'] * 1e3:.2f} ms/s ({r['share']:.1%}) | "
+            f"{r['ed25519_cores'] * 1e3:.1f} ms/s ({r['ed25519_share']:.1%}) |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.probe is not None:
         return probe_main(args)
     args = resolve(args)
+    if args.auth_only:
+        args.skip_ticks = args.skip_log_loop = args.skip_probes = True
     print(f"bench_agent: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
           f"{os.cpu_count()} CPUs, load average {loadavg()}", flush=True)
     if args.keep is not None:
@@ -726,6 +816,12 @@ def main(argv: list[str] | None = None) -> int:
             print("\nPeer-state latency (DroneState over swarmcore.bus, 10 Hz per probe, "
                   "full mesh on loopback):\n")
             print(probe_table(results), flush=True)
+        if not args.skip_auth:
+            print("bench_agent: authentication cost in-process", flush=True)
+            rows = run_auth_cost(args.auth_sizes, args.auth_n, args.companion_cpu)
+            print("\nTeammates' states tagged and checked (swarmcore.nodeauth), per companion "
+                  f"at 10 Hz a drone; this process, best of 5 rounds of {args.auth_n}:\n")
+            print(auth_table(rows, args.companion_cpu), flush=True)
     finally:
         if work_ctx is not None:
             work_ctx.cleanup()

@@ -33,8 +33,9 @@ from companion.tick import Ticker, TickInputs, TickOutput
 from companion.vehicle import LinkState, VehicleAdapter, VehicleConfig
 from swarmcore.auth import Verifier
 from swarmcore.bus import Bus
-from swarmcore.errors import SwarmError
+from swarmcore.errors import PlanError, SwarmError
 from swarmcore.logsetup import RateLimitedLog
+from swarmcore.nodeauth import NodeAuth
 from swarmcore.plan import Plan, drone_digest
 from swarmcore.wire import ControlHolder, DroneState, DroneStatus, Keys, Phase
 
@@ -107,9 +108,21 @@ class Agent:
             logger.info("progress file %s is not this flight's (or finished): starting afresh",
                         self.progress_path)
 
+    def node_auth(self) -> NodeAuth:
+        """This drone's tags and checks for the plan's nodes (swarmcore.nodeauth); PlanError
+        when the plan lists no node keys, ConfigError when this drone's key is missing or is
+        not the one the plan lists."""
+        if not self.plan.node_keys:
+            raise PlanError("the plan lists no node keys, so teammates could not check what "
+                            "this drone publishes nor it theirs: offer it with `groundstation "
+                            "distribute`, which adds them")
+        return NodeAuth(self.config.node_key(), self.sysid, self.plan.mission_id,
+                        self.plan.node_keys)
+
     async def run(self) -> str:
         """Fly the mission; returns why it ended ("landed", or a failure's text). Raises
         HomeNotFlyable when the vehicle's home does not fit the plan."""
+        node_auth = self.node_auth()
         self.log.append(StartRecord(
             sysid=self.sysid, mission_id=self.plan.mission_id,
             origin=self.plan.origin.model_dump(), digest=drone_digest(self.plan, self.sysid),
@@ -127,7 +140,7 @@ class Agent:
                     bus, Keys(self.plan.mission_id), self.sysid, self.vehicle.clock,
                     stale_after_s=self.config.peer_stale_after_s,
                     state_rate_hz=self.config.state_rate_hz,
-                    verifier=Verifier(self.plan.ground_station_key),
+                    verifier=Verifier(self.plan.ground_station_key), auth=node_auth,
                 )
                 reason = await self._run_tasks(self.comms)
         finally:

@@ -83,6 +83,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", help="zenoh endpoint to connect to (repeatable)")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on (repeatable)")
     p.add_argument("--signing-key-file", type=Path, help="MAVLink 2 signing key (64 hex digits)")
+    p.add_argument("--node-key", type=Path, metavar="FILE", dest="node_key_file",
+                   help="this drone's node key (droneN_x25519.key, groundstation keys "
+                   "add-drone): tags what it publishes (default "
+                   "$XDG_CONFIG_HOME/sar-swarm/drone<sysid>_x25519.key)")
     p.add_argument("--gs-key", type=Path, metavar="FILE",
                    help="the ground station's public key (gs_ed25519.pub): trust only it for "
                    "plans and commands (default: the plan's, or the one pinned)")
@@ -104,6 +108,7 @@ def build(args: argparse.Namespace) -> tuple[AgentConfig, Plan | None]:
         "sysid": args.sysid, "link": args.link, "plan": args.plan, "log_dir": args.log_dir,
         "state_dir": args.state_dir,
         "scenario": args.scenario, "signing_key_file": args.signing_key_file,
+        "node_key_file": args.node_key_file,
         "wait_for_start": args.wait_for_start,
     }
     bus: dict[str, object] = {}
@@ -125,6 +130,7 @@ def build(args: argparse.Namespace) -> tuple[AgentConfig, Plan | None]:
             raise ConfigError(f"--mission: {exc}") from None
     config.signing_key()  # a bad key file fails here, before anything is opened
     gs_key = None if args.gs_key is None else read_public_key(args.gs_key)
+    config.node_key()
     if config.plan is None:
         return config, None
     plan = load_plan(_plan_path(config.plan))
@@ -147,7 +153,7 @@ async def receive_plan(args: argparse.Namespace, config: AgentConfig) -> Plan:
             bus, config.sysid, timeout_s=args.plan_wait, mission=args.mission,
             cache=plan_cache(args, config), reuse_cached=args.reuse_plan,
             trusted_key=None if args.gs_key is None else read_public_key(args.gs_key),
-            envelope=config.envelope,
+            envelope=config.envelope, node_key=config.node_key(),
         )
     logger.info("plan %s of mission %s (from the %s)", result.digest[:12],
                 result.plan.mission_id, result.source)

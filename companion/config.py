@@ -7,6 +7,7 @@
     state_dir: /var/lib/sar/state      # patrol progress across a swap (default LOG_DIR/state)
     battery_capacity_mah: 3300         # the autopilot's BATT_CAPACITY; absent: inferred
     signing_key_file: /etc/sar/mavlink.key   # 32-byte key as 64 hex digits; absent: no signing
+    node_key_file: /etc/sar/node.key         # droneN_x25519.key: tags what this drone publishes
     scenario: null                     # simulated detector scenario (simulation only)
     wait_for_start: false              # true: wait for a MissionStart from the ground station
     control_rate_hz: 20
@@ -30,7 +31,7 @@ Field settings come from a file (see deploy/).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -40,6 +41,9 @@ from swarmcore.bus import BusConfig
 from swarmcore.errors import ConfigError
 from swarmcore.linkspec import parse_link
 from swarmcore.yamlfile import read_mapping, validated
+
+if TYPE_CHECKING:
+    from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey
 
 
 class AgentConfig(BaseModel):
@@ -63,6 +67,12 @@ class AgentConfig(BaseModel):
     )
     signing_key_file: Path | None = Field(
         default=None, description="MAVLink 2 signing key (64 hex digits); absent: unsigned"
+    )
+    node_key_file: Path | None = Field(
+        default=None,
+        description="this drone's node key (droneN_x25519.key, `groundstation keys add-drone`, "
+        "0600): it tags what the drone publishes (swarmcore.nodeauth); default "
+        "$XDG_CONFIG_HOME/sar-swarm/drone<sysid>_x25519.key",
     )
     scenario: Path | None = Field(
         default=None, description="simulated detector scenario (YAML); absent: no detector"
@@ -113,6 +123,20 @@ class AgentConfig(BaseModel):
     @property
     def progress_dir(self) -> Path:
         return self.state_dir if self.state_dir is not None else self.log_dir / "state"
+
+    def node_key_path(self) -> Path:
+        from swarmcore.auth import default_key_dir
+        from swarmcore.nodeauth import node_key_name
+
+        if self.node_key_file is not None:
+            return self.node_key_file
+        return default_key_dir() / node_key_name(self.sysid)
+
+    def node_key(self) -> X25519PrivateKey:
+        """This drone's node key; ConfigError (one line) if missing, malformed or exposed."""
+        from swarmcore.nodeauth import load_node_key
+
+        return load_node_key(self.node_key_path())
 
     def signing_key(self) -> bytes | None:
         """The MAVLink signing key; ConfigError if the file is unreadable, malformed or open to

@@ -24,6 +24,10 @@ Every offer is signed with the ground station's key (`--key-dir`, `groundstation
 put with a fresh seq and signing time (swarmcore.auth), and the plan offered names the key's
 public half (`Plan.ground_station_key`): a drone pins it with its first plan and from then on
 obeys only offers and commands that key signed. A plan that names another key is refused here.
+The plan offered also lists every node's key (`Plan.node_keys`, swarmcore.nodeauth): the
+command adds those of `--key-dir` (`gs_x25519.key`, `droneN_x25519.key`), making the missing ones
+there and saying so (each drone needs its own private key, `companion --node-key`). Drones accept
+each other's states and alerts only when tagged with those keys.
 
 It ends when every drone has answered (or at the timeout). The command prints a table and exits
 0 only when every drone accepted. `distribute()` is the same as an importable coroutine.
@@ -44,10 +48,17 @@ from typing import Any
 
 import yaml
 
-from groundstation.keys import add_key_argument, signer_from
+from groundstation.keys import add_key_argument, key_dir_from, signer_from
 from swarmcore.auth import Signer
 from swarmcore.bus import Bus, BusConfig, LivelinessChange, QueueMode, Subscription
 from swarmcore.errors import ConfigError, PlanError
+from swarmcore.nodeauth import (
+    CheckedDecoder,
+    NodeAuth,
+    ensure_node_keys,
+    ground_station_auth,
+    node_key_name,
+)
 from swarmcore.plan import DronePlan, Plan, Trajectory, drone_digest, load_plan
 from swarmcore.wire import (
     GROUND_STATION_ID,
@@ -56,7 +67,6 @@ from swarmcore.wire import (
     Keys,
     PlanAck,
     PlanOffer,
-    WireDecoder,
     WireModel,
     encode,
 )
@@ -162,6 +172,13 @@ def with_key(plan: Plan, public_key_hex: str) -> Plan:
             f"ground station signs with {public_key_hex[:12]} (see groundstation keys)"
         )
     return plan.model_copy(update={"ground_station_key": public_key_hex})
+
+
+def with_node_keys(plan: Plan, key_dir: Path) -> tuple[Plan, list[int]]:
+    """The plan listing the node keys (swarmcore.nodeauth) of the ground station and of every
+    drone in `key_dir`, made there for the nodes without one: (plan, the nodes made)."""
+    keys, made = ensure_node_keys(key_dir, [GROUND_STATION_ID, *plan.drones])
+    return plan.model_copy(update={"node_keys": keys}), made
 
 
 def make_offer(plan: Plan, sysid: int, seq: int = 0) -> PlanOffer:
@@ -314,6 +331,7 @@ async def distribute(
     sysids: Iterable[int] | None = None,
     *,
     signer: Signer,
+    auth: NodeAuth | None,
     timeout_s: float = DEFAULT_TIMEOUT_S,
     resend_s: float = DEFAULT_RESEND_S,
     on_change: Callable[[Delivery], None] | None = None,
@@ -321,21 +339,26 @@ async def distribute(
     """Offer each drone of `sysids` (default: every drone of the plan) its plan on `bus` until
     every one has answered or `timeout_s` has passed. `on_change` is called with a drone's
     delivery each time an answer is filed. Each offer is signed by `signer`, whose public key
-    the plan offered names. Never raises for what drones send."""
+    the plan offered names. Answers count only when tagged by their drone for `auth` (the
+    ground station's node key, swarmcore.nodeauth). Never raises for what drones send."""
     if not timeout_s > 0.0:
         raise ValueError("timeout_s must be positive")
     targets = sorted(plan.drones) if sysids is None else sorted(set(sysids))
     keys = Keys(plan.mission_id)
     plan = with_key(plan, signer.public_key_hex)
+    unkeyed = sorted(set(plan.drones) - set(plan.node_keys or ()))
+    if unkeyed:
+        raise PlanError(f"the plan lists no node key for drones {unkeyed} (with_node_keys): "
+                        "their teammates could not check what they publish")
     offers = make_offers(plan, targets)  # PlanError before anything is sent
     tracker = DistributionTracker({s: o.digest for s, o in offers.items()}, resend_s)
-    decoder = WireDecoder(keys)
+    decoder = CheckedDecoder(keys, auth)
     start_s = time.monotonic()
     deadline_s = start_s + timeout_s
     bus.declare_token(keys.alive("gs"))
     acks: Subscription[WireModel] = bus.subscribe_decoded(
         keys.all_drones(Channel.PLAN_ACK),
-        lambda s: None if s.deleted else decoder.decode(s.key, s.payload),
+        decoder.decode,
         QueueMode.FIFO,
     )
     alive: Subscription[LivelinessChange] = bus.subscribe_liveliness(keys.all_alive)
@@ -476,6 +499,14 @@ def run(args: argparse.Namespace) -> int:
     sysids = parse_sysids(args.drones, plan)
     config = bus_config_from(args)
     signer = signer_from(args)
+    key_dir = key_dir_from(args)
+    plan, made = with_node_keys(plan, key_dir)
+    auth = ground_station_auth(key_dir, plan.mission_id, plan.drones)
+    for node in made:
+        print(f"distribute: made node key {key_dir / node_key_name(node)} (0600): copy it to "
+              f"drone {node} (companion --node-key)" if node else
+              f"distribute: made the ground station's node key {key_dir / node_key_name(node)}",
+              flush=True)
 
     def show(delivery: Delivery) -> None:
         print(
@@ -487,7 +518,8 @@ def run(args: argparse.Namespace) -> int:
     async def go() -> DistributionResult:
         async with Bus.open(config) as bus:
             return await distribute(
-                bus, plan, sysids, signer=signer, timeout_s=args.timeout, resend_s=args.resend,
+                bus, plan, sysids, signer=signer, auth=auth, timeout_s=args.timeout,
+                resend_s=args.resend,
                 on_change=show,
             )
 

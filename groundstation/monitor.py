@@ -35,10 +35,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from groundstation.distribute import add_bus_arguments, bus_config_from, plan_file
-from swarmcore.bus import Bus, BusSample, QueueMode
+from groundstation.keys import add_key_argument, key_dir_from
+from swarmcore.bus import Bus, QueueMode
 from swarmcore.errors import ConfigError
+from swarmcore.nodeauth import CheckedDecoder, NodeAuth, ground_station_auth
 from swarmcore.plan import load_plan
 from swarmcore.wire import (
+    MAX_DRONE_ID,
     AlertKind,
     Channel,
     ControlHolder,
@@ -48,7 +51,6 @@ from swarmcore.wire import (
     PatrolProgress,
     Phase,
     TargetAlert,
-    WireDecoder,
     WireModel,
 )
 
@@ -215,16 +217,16 @@ async def watch(
     interval_s: float = DEFAULT_INTERVAL_S,
     on_frame: Callable[[SwarmView, float], None] | None = None,
     view: SwarmView | None = None,
+    auth: NodeAuth | None = None,
 ) -> SwarmView:
     """Fold what arrives on the bus into a view; call `on_frame(view, now_s)` every
-    `interval_s` (and once at the end). Ends after `duration_s` (None: when cancelled)."""
+    `interval_s` (and once at the end). Ends after `duration_s` (None: when cancelled). Only
+    states and alerts carrying their sender's tag for `auth` (the ground station's node key,
+    swarmcore.nodeauth) are shown; without it none is."""
     if not interval_s > 0.0:
         raise ValueError("interval_s must be positive")
     view = view if view is not None else SwarmView()
-    decoder = WireDecoder(keys)
-
-    def decode(sample: BusSample) -> WireModel | None:
-        return None if sample.deleted else decoder.decode(sample.key, sample.payload)
+    decode = CheckedDecoder(keys, auth).decode
 
     start_s = time.monotonic()
     end_s = math.inf if duration_s is None else start_s + duration_s
@@ -263,6 +265,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
                    help="plan directory or plan.yaml (gives the mission id)")
     p.add_argument("--mission", help="mission id (instead of PLAN_DIR)")
     add_bus_arguments(p)
+    add_key_argument(p)
     p.add_argument("--interval", type=float, default=DEFAULT_INTERVAL_S,
                    help=f"seconds between frames (default {DEFAULT_INTERVAL_S:g})")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
@@ -277,8 +280,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 def run(args: argparse.Namespace) -> int:
     if (args.plan_dir is None) == (args.mission is None):
         raise ConfigError("give PLAN_DIR or --mission (one of them)")
-    mission = (load_plan(plan_file(args.plan_dir)).mission_id if args.plan_dir is not None
-               else args.mission)
+    plan = load_plan(plan_file(args.plan_dir)) if args.plan_dir is not None else None
+    mission = plan.mission_id if plan is not None else args.mission
+    drone_ids = sorted(plan.drones) if plan is not None else range(1, MAX_DRONE_ID + 1)
     try:
         keys = Keys(mission)
     except ValueError as exc:
@@ -292,6 +296,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--stale must be positive")
     in_place = sys.stdout.isatty() and not args.plain
     config = bus_config_from(args)
+    auth = ground_station_auth(key_dir_from(args), mission, drone_ids)
     t0 = time.monotonic()
     frames: list[str] = []
 
@@ -308,7 +313,7 @@ def run(args: argparse.Namespace) -> int:
 
     async def go() -> None:
         async with Bus.open(config) as bus:
-            await watch(bus, keys, duration_s=duration_s, interval_s=args.interval,
+            await watch(bus, keys, auth=auth, duration_s=duration_s, interval_s=args.interval,
                         on_frame=frame)
 
     with contextlib.suppress(KeyboardInterrupt):

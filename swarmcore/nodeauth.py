@@ -36,6 +36,7 @@ import os
 import stat
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
@@ -43,14 +44,17 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey, X25519PublicKey
 from cryptography.hazmat.primitives.kdf.hkdf import HKDF
 
+from swarmcore.bus import BusSample
 from swarmcore.errors import ConfigError
-from swarmcore.wire import GROUND_STATION_ID, DropReason
+from swarmcore.wire import GROUND_STATION_ID, Channel, DropReason, Keys, WireDecoder, WireModel
 
 DOMAIN = b"sar-swarm/node-tag/v1\n"
 VERSION = 1
 TAG_BYTES = 16
 WINDOW_S = 30.0
 """A tagged message is accepted within this many seconds of its sender's clock (either way)."""
+FROM_DRONES = frozenset({Channel.STATE, Channel.ALERT, Channel.PLAN_ACK})
+"""The channels drones publish on, each message tagged by its sender."""
 
 
 # -- key files -------------------------------------------------------------------------------
@@ -125,15 +129,15 @@ def ensure_node_keys(key_dir: Path, node_ids: Iterable[int]) -> tuple[dict[int, 
     return keys, made
 
 
-def load_node_key(path: Path) -> X25519PrivateKey:
-    """The X25519 private key in `path`; ConfigError if missing, unreadable or readable by
-    group or others."""
+def load_node_key(path: Path, hint: str = "make it with `groundstation keys add-drone N` and "
+                  "copy it to the drone (0600)") -> X25519PrivateKey:
+    """The X25519 private key in `path`; ConfigError if missing (saying `hint`), unreadable or
+    readable by group or others."""
     try:
         mode = path.stat().st_mode
         data = path.read_bytes()
     except FileNotFoundError:
-        raise ConfigError(f"no node key {path}: make it with `groundstation keys add-drone N` "
-                          "and copy it to the drone (0600)") from None
+        raise ConfigError(f"no node key {path}: {hint}") from None
     except OSError as exc:
         raise ConfigError(f"cannot read the node key {path}: {exc.strerror}") from None
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
@@ -234,3 +238,51 @@ class SeqClock:
 def seq_in_window(seq: int, now_unix_s: float, window_s: float = WINDOW_S) -> bool:
     """Whether a `SeqClock` sequence number was taken within `window_s` of `now_unix_s`."""
     return abs(seq / 1e6 - now_unix_s) <= window_s
+
+
+def ground_station_auth(key_dir: Path, mission_id: str, drone_ids: Iterable[int]) -> NodeAuth:
+    """The ground station's NodeAuth (node 0) from `key_dir`: its private node key and the
+    drones' public ones there (ConfigError, one line, when its own is missing or exposed)."""
+    own = load_node_key(key_dir / node_key_name(GROUND_STATION_ID),
+                        f"run `groundstation keys init --dir {key_dir}`")
+    keys = {GROUND_STATION_ID: public_hex(own.public_key())}
+    for drone_id in drone_ids:
+        public = node_public_key(key_dir, drone_id)
+        if public is not None:
+            keys[drone_id] = public
+    return NodeAuth(own, GROUND_STATION_ID, mission_id, keys)
+
+
+class CheckedDecoder:
+    """`WireDecoder` plus the sender's tag and seq window for what drones publish (state,
+    alert, plan_ack): the ground station's reading of the drones. Thread-safe; never raises.
+    Without `auth` every drone message is dropped (`no_trusted_key`)."""
+
+    def __init__(self, keys: Keys, auth: NodeAuth | None,
+                 wall: Callable[[], float] = time.time) -> None:
+        self.keys = keys
+        self.auth = auth
+        self.decoder = WireDecoder(keys)
+        self._wall = wall
+
+    @property
+    def drops(self) -> Counter[str]:
+        return self.decoder.drops
+
+    def decode(self, sample: BusSample) -> WireModel | None:
+        if sample.deleted:
+            return None
+        info = self.keys.parse(sample.key)
+        if info is not None and info.channel in FROM_DRONES and info.drone_id is not None:
+            refused = (DropReason.NO_TRUSTED_KEY if self.auth is None else self.auth.check(
+                info.drone_id, sample.key, sample.payload, sample.attachment))
+            if refused is not None:
+                self.decoder.count(refused)
+                return None
+        message = self.decoder.decode(sample.key, sample.payload)
+        if message is not None and info is not None and info.channel in FROM_DRONES and (
+            not seq_in_window(message.seq, self._wall())
+        ):
+            self.decoder.count(DropReason.OUTSIDE_WINDOW)
+            return None
+        return message

@@ -475,6 +475,14 @@ class Plan(_Model):
             "it for plan offers and commands; not part of the digests"
         ),
     )
+    node_keys: dict[int, Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]] | None = Field(
+        default=None,
+        description=(
+            "every node's X25519 public key (hex, swarmcore.nodeauth; 0 = the ground station): "
+            "what drones publish is checked against them; added by distribute; not part of the "
+            "digests"
+        ),
+    )
     drones: dict[int, DronePlan] = Field(min_length=1)
 
     @model_validator(mode="after")
@@ -553,13 +561,13 @@ def _canonical_json(data: Any) -> bytes:
 
 def plan_digest(plan: Plan) -> str:
     """sha256 (hex) of the plan's canonical serialisation."""
-    data = plan.model_dump(mode="json", exclude={"ground_station_key"})
+    data = plan.model_dump(mode="json", exclude={"ground_station_key", "node_keys"})
     return hashlib.sha256(_canonical_json(data)).hexdigest()
 
 
 def drone_digest(plan: Plan, sysid: int) -> str:
     """sha256 (hex) of the mission header plus one drone's part (what that drone acknowledges)."""
-    data = plan.model_dump(mode="json", exclude={"drones", "ground_station_key"})
+    data = plan.model_dump(mode="json", exclude={"drones", "ground_station_key", "node_keys"})
     data["drone"] = plan.drone(sysid).model_dump(mode="json")
     return hashlib.sha256(_canonical_json(data)).hexdigest()
 
@@ -568,6 +576,8 @@ def plan_to_yaml(plan: Plan) -> str:
     """The plan as YAML text: block style for structure, flow style for points and knots."""
     data = plan.model_dump(mode="json")
     data["drones"] = {int(k): v for k, v in data["drones"].items()}  # sysids stay integers
+    if data.get("node_keys") is not None:
+        data["node_keys"] = {int(k): v for k, v in data["node_keys"].items()}
     return yaml.dump(
         data,
         Dumper=_PlanDumper,

@@ -10,6 +10,15 @@ them signed by the ground station's key for this key expression, fresh and not r
 others are dropped and counted by their `DropReason` (`auth_refusals`). Without a verifier
 every command and offer is refused (`no_trusted_key`).
 
+Teammates' states and alerts are kept only when `auth` (swarmcore.nodeauth.NodeAuth, from this
+drone's node key and the plan's node keys) finds the sender's tag for this drone on them, and
+their `seq` (the sender's wall clock in microseconds) is within `nodeauth.WINDOW_S` of ours and
+above the last one kept from that sender: a forged, altered, re-keyed or replayed message is
+dropped and counted (`unsigned`, `bad_signature`, `no_trusted_key`, `outside_window`,
+`stale_seq`, `replayed`) before it reaches the controller or the mission logic. What this drone
+publishes carries its tags for every other node of the plan. Without `auth` nothing a teammate
+sends is accepted.
+
     comms = DroneComms(bus, Keys("m1"), drone_id=1, clock=clock)
     async with asyncio.TaskGroup() as tg:
         tg.create_task(comms.run())
@@ -25,6 +34,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,6 +44,7 @@ from swarmcore.auth import Verifier
 from swarmcore.bus import Bus, BusError, BusSample, LivelinessChange, QueueMode, Subscription
 from swarmcore.clock import Clock
 from swarmcore.logsetup import RateLimitedLog
+from swarmcore.nodeauth import FROM_DRONES, NodeAuth, SeqClock, seq_in_window
 from swarmcore.wire import (
     AUTH_REFUSALS,
     Channel,
@@ -53,6 +64,7 @@ from swarmcore.wire import (
 )
 
 logger = logging.getLogger(__name__)
+
 
 
 class PeerEventKind(StrEnum):
@@ -90,6 +102,8 @@ class DroneComms:
         state_rate_hz: float = 10.0,
         inbox_size: int = 256,
         verifier: Verifier | None = None,
+        auth: NodeAuth | None = None,
+        wall: Callable[[], float] = time.time,
     ) -> None:
         if not stale_after_s > 0.0 or not state_rate_hz > 0.0:
             raise ValueError("stale_after_s and state_rate_hz must be positive")
@@ -102,6 +116,11 @@ class DroneComms:
         self._inbox_size = inbox_size
         self._decoder = WireDecoder(keys)
         self.verifier = verifier if verifier is not None else Verifier(None)
+        self.auth = auth
+        self._wall = wall
+        self._seq_clock = SeqClock(wall)
+        self._last_alert_seq: dict[int, int] = {}
+        self._teammate_drops: Counter[str] = Counter()  # updated on zenoh's threads: _log_lock
         self._extra_drops: Counter[str] = Counter()
         self._log = RateLimitedLog(logger)
         self._log_lock = threading.Lock()
@@ -112,37 +131,42 @@ class DroneComms:
         self._commands: list[MissionStart | MissionCommand] = []
         self._plans: list[PlanOffer] = []
         self._events: list[PeerEvent] = []
-        self._seq = 0
         self._subscriptions: list[Subscription[WireModel]] = []
         self.received_states = 0
         self._publish_failures = 0
 
     # -- out -----------------------------------------------------------------------------
 
-    def _next_seq(self) -> int:
-        self._seq += 1
-        return self._seq
-
     def _stamp(self, message: WireModel) -> WireModel:
-        return message.model_copy(
-            update={"sender": self.drone_id, "seq": self._next_seq(), "t_s": self.clock.now_s()}
-        )
+        return message.model_copy(update={
+            "sender": self.drone_id, "seq": self._seq_clock.next(), "t_s": self.clock.now_s()
+        })
+
+    def _put(self, channel: Channel, message: WireModel) -> None:
+        """Publish on this drone's `channel` key, with its tags for the other nodes."""
+        key = self.keys.drone(self.drone_id, channel)
+        payload = encode(message)
+        attachment = None if self.auth is None else self.auth.tag(key, payload)
+        self.bus.put(key, payload, attachment=attachment)
 
     def publish_state(self, state: DroneState | DroneStatus) -> None:
         """Publish this drone's state (or its pose-less status); sender, seq, time and the
-        refusal counts (`auth_refusals`, shown by the monitor) are filled in here."""
-        stamped = self._stamp(state).model_copy(update={"refused": self.auth_refusals})
-        self.bus.put(self.keys.drone(self.drone_id, Channel.STATE), encode(stamped))
+        refusal counts (`auth_refusals`, and `teammate_refusals` prefixed `teammate_`, shown
+        by the monitor) are filled in here."""
+        refused = {**self.auth_refusals,
+                   **{f"teammate_{k}": v for k, v in self.teammate_refusals.items()}}
+        stamped = self._stamp(state).model_copy(update={"refused": refused})
+        self._put(Channel.STATE, stamped)
 
     def publish_alert(self, alert: TargetAlert) -> None:
         """Publish a target alert; sender, seq and time are filled in here."""
-        self.bus.put(self.keys.drone(self.drone_id, Channel.ALERT), encode(self._stamp(alert)))
+        self._put(Channel.ALERT, self._stamp(alert))
 
     def publish_plan_ack(self, digest: str, accepted: bool, reason: str = "") -> None:
         ack = PlanAck(
             sender=self.drone_id, t_s=0.0, digest=digest, accepted=accepted, reason=reason
         )
-        self.bus.put(self.keys.drone(self.drone_id, Channel.PLAN_ACK), encode(self._stamp(ack)))
+        self._put(Channel.PLAN_ACK, self._stamp(ack))
 
     async def run_state_publisher(
         self, source: Callable[[], DroneState | DroneStatus | None]
@@ -201,6 +225,11 @@ class DroneComms:
         """Runs on zenoh's threads: bad messages are dropped here and never take a queue slot."""
         if sample.deleted:
             return None
+        info = self.keys.parse(sample.key)
+        if info is not None and info.channel in FROM_DRONES:
+            if info.drone_id == self.drone_id:
+                return None  # our own publication, delivered back by zenoh
+            return self._decode_teammate(sample, info.drone_id or 0)
         message = self._decoder.decode(sample.key, sample.payload)
         if isinstance(message, SignedMessage):
             refused = self.verifier.check(sample.key, message)
@@ -218,6 +247,30 @@ class DroneComms:
             self._log_drops()
         return message
 
+    def _decode_teammate(self, sample: BusSample, sender: int) -> WireModel | None:
+        """A teammate's state or alert: its tag first (before any parsing), then the message,
+        then its seq's time."""
+        refused = (DropReason.NO_TRUSTED_KEY if self.auth is None else
+                   self.auth.check(sender, sample.key, sample.payload, sample.attachment))
+        message = None
+        if refused is None:
+            message = self._decoder.decode(sample.key, sample.payload)
+            if message is None:
+                self._log_drops()
+                return None
+            if not seq_in_window(message.seq, self._wall()):
+                refused = DropReason.OUTSIDE_WINDOW
+        if refused is None:
+            return message
+        with self._log_lock:
+            self._teammate_drops[refused.value] += 1
+            self._log.warning(
+                "teammate", self.clock.now_s(),
+                "drone %d: dropped a message on %s (%s); teammate drops so far: %s",
+                self.drone_id, sample.key, refused.value, dict(self._teammate_drops),
+            )
+        return None
+
     async def _consume(self, subscription: Subscription[WireModel]) -> None:
         async for message in subscription:
             self.dispatch(message)
@@ -226,9 +279,9 @@ class DroneComms:
         async for change in subscription:
             self.handle_liveliness(change.key, change.alive)
 
-    def handle(self, key: str, payload: bytes) -> None:
+    def handle(self, key: str, payload: bytes, attachment: bytes | None = None) -> None:
         """Decode and file one received payload, as a subscription does."""
-        message = self._decode(BusSample(key, payload))
+        message = self._decode(BusSample(key, payload, attachment=attachment))
         if message is not None:
             self.dispatch(message)
 
@@ -241,6 +294,12 @@ class DroneComms:
         elif isinstance(message, DroneStatus):
             self._on_status(message)
         elif isinstance(message, TargetAlert):
+            last = self._last_alert_seq.get(message.sender)
+            if last is not None and message.seq <= last:
+                with self._log_lock:
+                    self._teammate_drops[DropReason.REPLAYED.value] += 1
+                return
+            self._last_alert_seq[message.sender] = message.seq
             self._alerts.append(message)
         elif isinstance(message, MissionStart | MissionCommand):
             self._commands.append(message)
@@ -282,12 +341,11 @@ class DroneComms:
         if alive:
             if drone_id not in self._alive:
                 self._alive.add(drone_id)
-                self._last_seq.pop(drone_id, None)  # a (re)started peer counts from zero
                 self._events.append(PeerEvent(drone_id, PeerEventKind.JOINED, now_s, None))
             return
         self._alive.discard(drone_id)
-        record = self._peers.pop(drone_id, None)
-        self._last_seq.pop(drone_id, None)  # a restarted peer counts its seq from zero again
+        record = self._peers.pop(drone_id, None)  # its last seq is kept: a restarted peer's
+        # seqs (its wall clock in microseconds) go on above it, a replayed old state does not
         last_state = record.state if record else None
         self._events.append(PeerEvent(drone_id, PeerEventKind.VANISHED, now_s, last_state))
         logger.warning("drone %d: teammate %d vanished (liveliness)", self.drone_id, drone_id)
@@ -309,7 +367,6 @@ class DroneComms:
         for drone_id, record in list(self._peers.items()):
             if now_s - record.received_s > self.stale_after_s:
                 del self._peers[drone_id]
-                self._last_seq.pop(drone_id, None)
                 self._events.append(PeerEvent(drone_id, PeerEventKind.STALE, now_s, record.state))
                 logger.warning("drone %d: teammate %d stale", self.drone_id, drone_id)
 
@@ -348,7 +405,7 @@ class DroneComms:
     @property
     def drops(self) -> Counter[str]:
         """Messages dropped so far, by `DropReason` value (decoder, stale seq, full queues)."""
-        total = self._decoder.drops + self._extra_drops
+        total = self._decoder.drops + self._extra_drops + Counter(self.teammate_refusals)
         overflow = sum(s.dropped for s in self._subscriptions)
         if overflow:
             total[DropReason.QUEUE_FULL.value] += overflow
@@ -359,6 +416,12 @@ class DroneComms:
         """Ground station messages refused so far (swarmcore.auth), by `DropReason` value."""
         drops = self._decoder.drops
         return {r.value: drops[r.value] for r in AUTH_REFUSALS if drops[r.value]}
+
+    @property
+    def teammate_refusals(self) -> dict[str, int]:
+        """Teammates' messages refused so far (swarmcore.nodeauth), by `DropReason` value."""
+        with self._log_lock:
+            return dict(self._teammate_drops)
 
     @property
     def accepted(self) -> int:

@@ -45,6 +45,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey
+
 from companion.comms.drone_comms import DroneComms
 from companion.motion import DEFAULT_ENVELOPE, VelocityEnvelope
 from companion.plancheck import check_plan, refusal_text
@@ -52,6 +54,7 @@ from swarmcore.auth import Verifier, parse_public_key
 from swarmcore.bus import Bus, BusError, BusSample, QueueMode
 from swarmcore.errors import ConfigError, PlanError, SwarmError
 from swarmcore.logsetup import RateLimitedLog
+from swarmcore.nodeauth import NodeAuth, SeqClock
 from swarmcore.plan import Plan, drone_digest, load_plan, plan_from_yaml, save_plan
 from swarmcore.wire import Channel, DropReason, Keys, PlanAck, PlanOffer, WireDecoder, encode
 
@@ -255,18 +258,36 @@ class _OfferDecoder:
 
 
 class _Acker:
-    def __init__(self, bus: Bus, sysid: int) -> None:
+    """Answers offers; an answer is tagged with this drone's node key for the nodes the offered
+    plan lists (swarmcore.nodeauth), so the ground station can tell it is this drone's."""
+
+    def __init__(self, bus: Bus, sysid: int, node_key: X25519PrivateKey | None) -> None:
         self._bus = bus
         self._sysid = sysid
-        self._seq = 0
+        self._node_key = node_key
+        self._seq = SeqClock()
         self._t0 = time.monotonic()
 
-    def send(self, mission: str, digest: str, accepted: bool, reason: str = "") -> None:
-        self._seq += 1
-        ack = PlanAck(sender=self._sysid, seq=self._seq, t_s=time.monotonic() - self._t0,
-                      digest=digest, accepted=accepted, reason=reason[:500])
+    def _attachment(self, offer: PlanOffer, key: str, payload: bytes) -> bytes | None:
+        if self._node_key is None:
+            return None
         try:
-            self._bus.put(Keys(mission).drone(self._sysid, Channel.PLAN_ACK), encode(ack))
+            plan = plan_from_yaml(offer.plan_text, source="offer")
+            if not plan.node_keys:
+                return None
+            return NodeAuth(self._node_key, self._sysid, plan.mission_id,
+                            plan.node_keys).tag(key, payload)
+        except (PlanError, ConfigError) as exc:
+            logger.warning("drone %d: plan acknowledgement untagged: %s", self._sysid, exc)
+            return None
+
+    def send(self, offer: PlanOffer, accepted: bool, reason: str = "") -> None:
+        ack = PlanAck(sender=self._sysid, seq=self._seq.next(), t_s=time.monotonic() - self._t0,
+                      digest=offer.digest, accepted=accepted, reason=reason[:500])
+        key = Keys(offer.mission_id).drone(self._sysid, Channel.PLAN_ACK)
+        payload = encode(ack)
+        try:
+            self._bus.put(key, payload, attachment=self._attachment(offer, key, payload))
         except BusError as exc:
             logger.warning("drone %d: plan acknowledgement not sent: %s", self._sysid, exc)
 
@@ -281,9 +302,11 @@ async def wait_for_plan(
     reuse_cached: bool = False,
     trusted_key: str | None = None,
     envelope: VelocityEnvelope = DEFAULT_ENVELOPE,
+    node_key: X25519PrivateKey | None = None,
 ) -> IntakeResult:
     """Wait up to `timeout_s` for an acceptable plan offer (see the module docstring). The
-    plan returned names the ground station key its commands must be signed with."""
+    plan returned names the ground station key its commands must be signed with. Answers are
+    tagged with `node_key` (untagged without it: the ground station then ignores them)."""
     if not timeout_s > 0.0:
         raise ValueError("timeout_s must be positive")
     if mission is not None:
@@ -305,7 +328,7 @@ async def wait_for_plan(
            else f"sar/*/drone/{sysid}/plan")
     auth = _OfferAuth(trusted, sysid)
     decoder = _OfferDecoder(mission, auth)
-    acker = _Acker(bus, sysid)
+    acker = _Acker(bus, sysid, node_key)
     rejected: list[str] = []
     deadline_s = time.monotonic() + timeout_s
     logger.info("drone %d: waiting up to %.0f s for a plan offer on %s", sysid, timeout_s, key)
@@ -324,7 +347,7 @@ async def wait_for_plan(
                 logger.warning("drone %d: plan offer %s rejected: %s", sysid, offer.digest[:12],
                                exc.reason)
                 rejected.append(exc.reason)
-                acker.send(offer.mission_id, offer.digest, False, exc.reason)
+                acker.send(offer, False, exc.reason)
                 continue
             if cache is not None:
                 try:
@@ -337,9 +360,9 @@ async def wait_for_plan(
                     reason = f"cannot save the plan: {exc}"
                     logger.error("drone %d: %s", sysid, reason)
                     rejected.append(reason)
-                    acker.send(offer.mission_id, offer.digest, False, reason)
+                    acker.send(offer, False, reason)
                     continue
-            acker.send(offer.mission_id, offer.digest, True)
+            acker.send(offer, True)
             logger.info("drone %d: accepted plan %s of mission %s", sysid, offer.digest[:12],
                         plan.mission_id)
             return IntakeResult(plan, offer.digest, "offer", rejected, auth.refused,

@@ -23,6 +23,7 @@ import pytest
 
 from groundstation.processes import Child, ProcessGroup
 from swarmcore.plan import load_plan
+from tests.support.keys import node_key_args
 from tests.support.flight import read_jsonl, wait_until
 from tests.support.plans import ORIGIN, SITE_GROUND_ALT_M, make_plan
 
@@ -70,7 +71,8 @@ def _patrol_heights_m(logs: Path) -> list[float]:
 def _fly(group: ProcessGroup, plan_dir: Path, link: str) -> None:
     logs = group.log_dir
     group.start("companion1", [sys.executable, "-m", "companion.cli", "--sysid", "1",
-                               "--link", link, "--plan", str(plan_dir), "--log-dir", str(logs)])
+                               "--link", link, "--plan", str(plan_dir), "--log-dir", str(logs),
+                               *node_key_args(plan_dir.parent, 1)])
     process = group.children["companion1"].process
     assert process.wait(timeout=800) == 0, (logs / "companion1.log").read_text()[-3000:]
     heights = _patrol_heights_m(logs)

@@ -29,6 +29,7 @@ from groundstation.scenario import VEHICLE_PARAMS
 from swarmcore.geodesy import LocalTangentPlane
 from swarmcore.logrecords import read_jsonl
 from swarmcore.plan import load_plan
+from tests.support.keys import node_key_args
 from tests.support.stubs import stub_argv
 from tests.support.waits import wait_until
 
@@ -108,6 +109,7 @@ class Swarm:
             sys.executable, "-m", "companion.cli", "--sysid", str(sysid),
             "--link", d.companion_link, "--plan", str(self.plan_dir),
             "--log-dir", str(self.logs),
+            *node_key_args(self.plan_dir.parent, sysid),
             "--listen", f"tcp/127.0.0.1:{self.zenoh_ports[sysid]}",
             *[arg for c in connect for arg in ("--connect", c)],
             *d.companion_args, *extra,

@@ -8,7 +8,7 @@ from pathlib import Path
 from groundstation.cli import main as groundstation
 from swarmcore.geodesy import GeoPoint, LocalTangentPlane
 from swarmcore.plan import Plan, load_plan, save_plan
-from tests.support.keys import gs_signer
+from tests.support.keys import gs_signer, keyed
 
 ORIGIN = GeoPoint(42.6285498, 13.2863428, 0.0)
 """The paper's area (its ground is about 950 m above sea level)."""
@@ -62,7 +62,7 @@ def make_plan(
     code = groundstation(args)
     assert code == 0, f"groundstation plan failed ({code})"
     path = work / "plan" / "plan.yaml"
-    plan = load_plan(path).model_copy(
+    plan = keyed(load_plan(path), work).model_copy(
         update={"ground_station_key": gs_signer(work).public_key_hex}
     )
     save_plan(plan, path)

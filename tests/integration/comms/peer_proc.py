@@ -1,6 +1,7 @@
 """A drone's comms in its own process, for the integration tests.
 
-    python -m tests.integration.comms.peer_proc --id 2 --mission M --listen EP [--connect EP]
+    python -m tests.integration.comms.peer_proc --id 2 --mission M --listen EP --work DIR
+        [--connect EP]
 
 Publishes its state at 20 Hz. Reads commands on stdin, one per line: `alert` publishes a
 CONFIRMED alert, `report` prints one JSON line with what it sees. Prints `ready` once its
@@ -14,11 +15,13 @@ import asyncio
 import contextlib
 import json
 import sys
+from pathlib import Path
 
 from companion.comms import DroneComms
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
 from swarmcore.wire import AlertKind, DroneState, Keys, make_target_id
+from tests.support.keys import drone_auth
 from tests.support.states import drone_state, target_alert
 
 
@@ -31,7 +34,8 @@ async def _main(args: argparse.Namespace) -> None:
     config = BusConfig(listen=[args.listen], connect=args.connect, lease_ms=args.lease_ms)
     clock = ScaledClock()
     async with Bus.open(config) as bus:
-        comms = DroneComms(bus, Keys(args.mission), args.id, clock, state_rate_hz=20.0)
+        comms = DroneComms(bus, Keys(args.mission), args.id, clock, state_rate_hz=20.0,
+                           auth=drone_auth(Path(args.work), args.mission, args.id, [1, 2]))
 
         def my_state() -> DroneState:
             t_s = clock.now_s()  # flying north at 1 m/s
@@ -76,6 +80,7 @@ def main() -> None:
     parser.add_argument("--listen", required=True)
     parser.add_argument("--connect", action="append", default=[])
     parser.add_argument("--lease-ms", type=int, default=None)
+    parser.add_argument("--work", required=True, help="the test's folder: node keys in keys/")
     with contextlib.suppress(SystemExit):  # stdin closed: the test is done with us
         asyncio.run(_main(parser.parse_args()))
 

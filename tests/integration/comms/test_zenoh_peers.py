@@ -30,6 +30,7 @@ from swarmcore.wire import (
     make_target_id,
 )
 from tests.support.comms import ep, running
+from tests.support.keys import drone_auth
 from tests.support.states import drone_state, target_alert
 from tests.support.waits import wait_until_async
 
@@ -75,9 +76,10 @@ class PeerProcess:
 
 @contextlib.asynccontextmanager
 async def peer_process(
-    drone_id: int, listen: str, connect: str, lease_ms: int | None = None
+    work: Path, drone_id: int, listen: str, connect: str, lease_ms: int | None = None
 ) -> AsyncIterator[PeerProcess]:
     lease = ["--lease-ms", str(lease_ms)] if lease_ms else []
+    drone_auth(work, MISSION, drone_id, [1, 2, 3])  # its key, made before it starts
     proc = await asyncio.create_subprocess_exec(
         sys.executable,
         "-m",
@@ -90,6 +92,8 @@ async def peer_process(
         listen,
         "--connect",
         connect,
+        "--work",
+        str(work),
         *lease,
         cwd=ROOT,
         stdin=asyncio.subprocess.PIPE,
@@ -108,26 +112,30 @@ async def peer_process(
 
 @contextlib.asynccontextmanager
 async def local_drone(
-    listen: str, drone_id: int = 1, stale_after_s: float = 1.0
+    work: Path, listen: str, drone_id: int = 1, stale_after_s: float = 1.0
 ) -> AsyncIterator[DroneComms]:
-    """Drone `drone_id`'s comms on a session of this process, publishing its state at 20 Hz."""
+    """Drone `drone_id`'s comms on a session of this process, publishing its state at 20 Hz,
+    tagged with its node key in `work`/keys."""
     clock = ScaledClock()
     async with Bus.open(BusConfig(listen=[listen])) as bus:
         comms = DroneComms(
-            bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=stale_after_s
+            bus, KEYS, drone_id, clock, state_rate_hz=20.0, stale_after_s=stale_after_s,
+            auth=drone_auth(work, MISSION, drone_id, [1, 2, 3]),
         )
         async with running(comms, drone_state(drone_id, battery=1.0)):
             yield comms
 
 
 async def test_two_peers_see_each_other_and_exchange_alerts(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
-    async with local_drone(ep(port_1)) as me, peer_process(2, ep(port_2), ep(port_1)) as peer:
+    async with local_drone(tmp_path, ep(port_1)) as me, \
+            peer_process(tmp_path, 2, ep(port_2), ep(port_1)) as peer:
         await wait_until_async("drone 2's state", lambda: 2 in me.peers(), 10.0)
         first_seq = me.peers()[2].seq
-        await wait_until_async("a stream of states", lambda: me.peers()[2].seq > first_seq + 5, 5.0)
+        await wait_until_async("a stream of states (seqs: the sender's clock, us)",
+                               lambda: me.peers()[2].seq > first_seq + 250_000, 5.0)
         assert 2 in me.alive_peers
         assert me.peers()[2].x_m == 20.0 and me.peers()[2].phase is Phase.PATROL
         report = await peer.report()
@@ -153,12 +161,12 @@ async def test_two_peers_see_each_other_and_exchange_alerts(
 
 
 async def test_killed_peer_is_seen_vanishing_through_liveliness(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
     async with (
-        local_drone(ep(port_1), stale_after_s=5.0) as me,
-        peer_process(2, ep(port_2), ep(port_1)) as peer,
+        local_drone(tmp_path, ep(port_1), stale_after_s=5.0) as me,
+        peer_process(tmp_path, 2, ep(port_2), ep(port_1)) as peer,
     ):
         await wait_until_async("drone 2", lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0)
         me.drain_peer_events()
@@ -179,12 +187,12 @@ async def test_killed_peer_is_seen_vanishing_through_liveliness(
 
 @pytest.mark.slow
 async def test_frozen_peer_goes_stale_then_vanishes_after_its_lease(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     port_1, port_2 = unused_tcp_port_factory(), unused_tcp_port_factory()
     async with (
-        local_drone(ep(port_1), stale_after_s=0.5) as me,
-        peer_process(2, ep(port_2), ep(port_1), lease_ms=2000) as peer,
+        local_drone(tmp_path, ep(port_1), stale_after_s=0.5) as me,
+        peer_process(tmp_path, 2, ep(port_2), ep(port_1), lease_ms=2000) as peer,
     ):
         await wait_until_async("drone 2", lambda: 2 in me.alive_peers and 2 in me.peers(), 10.0)
         me.drain_peer_events()
@@ -206,12 +214,12 @@ async def test_frozen_peer_goes_stale_then_vanishes_after_its_lease(
 
 @pytest.mark.slow
 async def test_malformed_burst_is_dropped_and_counted_while_valid_traffic_flows(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     port_1, port_2, port_3 = (unused_tcp_port_factory() for _ in range(3))
     async with (
-        local_drone(ep(port_1)) as me,
-        peer_process(2, ep(port_2), ep(port_1)) as peer,
+        local_drone(tmp_path, ep(port_1)) as me,
+        peer_process(tmp_path, 2, ep(port_2), ep(port_1)) as peer,
         Bus.open(BusConfig(listen=[ep(port_3)], connect=[ep(port_1), ep(port_2)])) as attacker,
     ):
         await wait_until_async("drone 2's state", lambda: 2 in me.peers(), 10.0)
@@ -254,26 +262,49 @@ async def test_malformed_burst_is_dropped_and_counted_while_valid_traffic_flows(
                     DropReason.WRONG_CHANNEL,
                 )
             )
+        # drone 3, a member of the swarm, speaks as drone 2: its state with a huge seq, an alert
+        member_3 = drone_auth(tmp_path, MISSION, 3, [1, 2, 3])
+        as_2 = [(state_key_2, json.dumps({**valid, "seq": 2**62, "x_m": 999.0}).encode()),
+                (KEYS.drone(2, Channel.ALERT), encode(target_alert(
+                    2, AlertKind.CONFIRMED, make_target_id(2, 9), 1.0, 1.0,
+                    ring_radius_m=15.0).model_copy(update={"seq": 2**62})))]
         # wait until the attacker is connected to both drones so the burst is not lost
         await wait_until_async("the attacker to connect", lambda: len(attacker.peers()) >= 2, 10.0)
-        for key, payload, _ in burst:
+        for key, payload, _ in burst:  # an outsider: no tag (an outsider's huge seq among them)
             attacker.put(key, payload)
-        expected = {
-            reason.value: sum(1 for _, _, r in burst if r is reason) for reason in DropReason
-        }
-        expected = {k: v for k, v in expected.items() if v}
-        # every sample is decoded as it arrives (before any queue), so every one is counted
-        await wait_until_async("the whole burst counted", lambda: dict(me.drops) == expected, 10.0)
-        await wait_until_async("valid states", lambda: me.peers()[2].seq > seq_before + 20, 10.0)
+        for key, payload in as_2:
+            attacker.put(key, payload, attachment=member_3.tag(key, payload))
+
+        # every one is refused at the tag, before any parsing: drone 7 has no key in the plan,
+        # drone 2's messages carry no tag of drone 2's (or drone 3's instead)
+        def expected_at(receiver: int) -> dict[str, int]:
+            counts: dict[str, int] = {}
+            for key, _, _ in burst:
+                sender = KEYS.parse(key).drone_id  # type: ignore[union-attr]
+                if sender != receiver:
+                    reason = "unsigned" if sender in (1, 2, 3) else "no_trusted_key"
+                    counts[reason] = counts.get(reason, 0) + 1
+            if receiver != 2:
+                counts["bad_signature"] = len(as_2)
+            return counts
+
+        expected = expected_at(1)
+        assert expected["unsigned"] > 0 and expected["no_trusted_key"] > 0
+        # every sample is checked as it arrives (before any queue), so every one is counted
+        await wait_until_async("the whole burst counted",
+                               lambda: dict(me.teammate_refusals) == expected, 10.0)
+        assert dict(me.drops) == expected
+        await wait_until_async("valid states", lambda: me.peers()[2].seq > seq_before + 1_000_000,
+                               10.0)
         assert 7 not in me.peers() and 3 not in me.peers()
         assert me.peers()[2].x_m == 20.0  # the spoofed copies never replaced drone 2's state
         assert not me.drain_alerts()
-        # the teammate process got the burst too (bar its own key's spoofs), and flies on
+        # the teammate process got the burst too (its own key's copies it ignores), flies on
         for _ in range(100):
             report = await peer.report()
             drops_2: dict[str, int] = report["drops"]  # type: ignore[assignment]
-            if drops_2 == expected:
+            if drops_2 == expected_at(2):
                 break
             await asyncio.sleep(0.05)
-        assert drops_2 == expected
+        assert drops_2 == expected_at(2)
         assert "1" in report["peers"]  # type: ignore[operator]

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from tests.support.comms import ep
+from tests.support.keys import node_key_args
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -36,7 +37,8 @@ class Companion:
             sys.executable, "-m", "companion.cli", "--sysid", str(sysid),
             "--link", f"udpin:127.0.0.1:{udp}", "--log-dir", str(log_dir),
             "--listen", ep(listen), *[a for p in connect for a in ("--connect", ep(p))],
-            "--plan-wait", "30", "--log-level", "INFO", *(extra or []),
+            "--plan-wait", "30", "--log-level", "INFO", *node_key_args(tmp, sysid),
+            *(extra or []),
         ]
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         with log.open("wb") as out:

@@ -21,7 +21,8 @@ from swarmcore.plan import Plan, drone_digest, load_plan, save_plan
 from swarmcore.wire import Channel, Keys, PlanAck, PlanOffer, WireDecoder, encode
 from tests.integration.distribution.helpers import ROOT, Companion
 from tests.support.comms import ep
-from tests.support.keys import gs_signer
+from tests.support.keys import gs_auth, gs_signer, node_key_args
+from tests.support.keys import keyed as with_node_keys
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
 
@@ -40,7 +41,7 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
     unused_tcp_port_factory: Callable[[], int],
     unused_udp_port_factory: Callable[[], int],
 ) -> None:
-    plan = make_plan(2)
+    plan = with_node_keys(make_plan(2), tmp_path)
     signer = gs_signer(tmp_path)
     keyed = with_key(plan, signer.public_key_hex)  # what the drones hold: the plan and the key
     plan_dir = tmp_path / "plan"
@@ -86,10 +87,12 @@ async def test_cli_distributes_to_two_companions_which_then_fly_it_and_guard_it(
         listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports.values()]
     )
     async with Bus.open(config) as bus:
-        again = await distribute(bus, plan, signer=signer, timeout_s=20, resend_s=0.3)
+        again = await distribute(bus, plan, signer=signer, auth=gs_auth(tmp_path, plan),
+                                timeout_s=20, resend_s=0.3)
         assert again.ok, again.deliveries
-        other = make_plan(2, knots=9)
-        refused = await distribute(bus, other, signer=signer, timeout_s=20, resend_s=0.3)
+        other = with_node_keys(make_plan(2, knots=9), tmp_path)
+        refused = await distribute(bus, other, signer=signer, auth=gs_auth(tmp_path, other),
+                                timeout_s=20, resend_s=0.3)
     assert not refused.ok and not refused.timed_out
     for sysid, delivery in refused.deliveries.items():
         assert delivery.status is DeliveryStatus.REJECTED
@@ -108,7 +111,7 @@ async def test_late_joiner_and_restarted_drone_get_their_plan(
     unused_tcp_port_factory: Callable[[], int],
     unused_udp_port_factory: Callable[[], int],
 ) -> None:
-    plan = make_plan(2)
+    plan = with_node_keys(make_plan(2), tmp_path)
     signer = gs_signer(tmp_path)
     keys = Keys(plan.mission_id)
     gs_port = unused_tcp_port_factory()
@@ -129,7 +132,8 @@ async def test_late_joiner_and_restarted_drone_get_their_plan(
             return True
 
         job = asyncio.create_task(
-            distribute(bus, plan, signer=signer, timeout_s=40, resend_s=0.3, on_change=note)
+            distribute(bus, plan, signer=signer, auth=gs_auth(tmp_path, plan),
+                                timeout_s=40, resend_s=0.3, on_change=note)
         )
         first = await Companion.start(1, tmp_path, listen=unused_tcp_port_factory(),
                                       udp=unused_udp_port_factory(), connect=[gs_port])
@@ -164,7 +168,7 @@ async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
     unused_udp_port_factory: Callable[[], int],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    plan = make_plan(1)
+    plan = with_node_keys(make_plan(1), tmp_path)
     signer = gs_signer(tmp_path)
     keys = Keys(plan.mission_id)
     gs_port = unused_tcp_port_factory()
@@ -180,7 +184,8 @@ async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
             return {s: o.model_copy(update={"digest": "f" * 64}) for s, o in offers.items()}
 
         monkeypatch.setattr(distribute_module, "make_offers", tampered)
-        bad = await distribute(bus, plan, signer=signer, timeout_s=20, resend_s=0.3)
+        bad = await distribute(bus, plan, signer=signer, auth=gs_auth(tmp_path, plan),
+                                timeout_s=20, resend_s=0.3)
         monkeypatch.undo()
         delivery = bad.deliveries[1]
         assert not bad.ok and delivery.status is DeliveryStatus.REJECTED
@@ -191,7 +196,8 @@ async def test_wrong_digest_is_rejected_with_its_reason_and_the_drone_waits_on(
         assert not drone.cache.exists()  # nothing saved from a rejected offer
         # garbage on its plan key changes nothing; the right offer is then accepted
         bus.put(keys.drone(1, Channel.PLAN), b"\x00not json")
-        good = await distribute(bus, plan, signer=signer, timeout_s=20, resend_s=0.3)
+        good = await distribute(bus, plan, signer=signer, auth=gs_auth(tmp_path, plan),
+                                timeout_s=20, resend_s=0.3)
     assert good.ok
     assert load_plan(drone.cache) == with_key(plan, signer.public_key_hex)
     assert "rejected: digest mismatch" in drone.text()
@@ -206,7 +212,7 @@ async def test_no_offer_in_time_is_a_clear_error_and_a_cached_plan_is_reused(
     base = [sys.executable, "-m", "companion.cli", "--sysid", "1",
             "--link", f"udpin:127.0.0.1:{unused_udp_port_factory()}",
             "--log-dir", str(tmp_path), "--listen", ep(unused_tcp_port_factory()),
-            "--plan-wait", "0.5"]
+            "--plan-wait", "0.5", *node_key_args(tmp_path, 1)]
     proc = await asyncio.create_subprocess_exec(
         *base, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE, env=env, cwd=ROOT)
     _, err = await asyncio.wait_for(proc.communicate(), 30)
@@ -216,7 +222,7 @@ async def test_no_offer_in_time_is_a_clear_error_and_a_cached_plan_is_reused(
         f"{tmp_path / 'plan_drone1.yaml'}"
     )
     # with a cached plan, --reuse-plan flies it at once
-    plan = make_plan(1)
+    plan = with_node_keys(make_plan(1), tmp_path)
     save_plan(plan, tmp_path / "plan_drone1.yaml")
     proc = await asyncio.create_subprocess_exec(
         *base, "--reuse-plan", "--log-level", "INFO",

@@ -19,11 +19,12 @@ from groundstation.operate import command_message, send_command
 from swarmcore.auth import Verifier
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.clock import ScaledClock
+from swarmcore.nodeauth import ground_station_auth
 from swarmcore.plan import save_plan
 from swarmcore.wire import CommandKind, Keys, MissionCommand, MissionStart
 from tests.integration.distribution.helpers import ROOT
 from tests.support.comms import ep, running
-from tests.support.keys import gs_signer
+from tests.support.keys import drone_auth, gs_signer
 from tests.support.states import drone_state
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan
@@ -57,14 +58,14 @@ def collector(
 
 @contextlib.asynccontextmanager
 async def drone(
-    sysid: int, port: int, x_m: float = 0.0, *, trust: str | None = None
+    sysid: int, port: int, x_m: float = 0.0, *, work: Path, trust: str | None = None
 ) -> AsyncIterator[DroneComms]:
-    """A drone's comms on its own session: its token, its state at 20 Hz, its inbox of the
-    commands signed by the ground station key `trust`."""
+    """A drone's comms on its own session: its token, its state at 20 Hz (tagged with its node
+    key in `work`/keys), its inbox of the commands signed by the ground station key `trust`."""
     clock = ScaledClock()
     async with Bus.open(BusConfig(listen=[ep(port)])) as bus:
         comms = DroneComms(bus, KEYS, sysid, clock, state_rate_hz=20.0,
-                           verifier=Verifier(trust))
+                           verifier=Verifier(trust), auth=drone_auth(work, MISSION, sysid, [1, 2]))
         async with running(comms, drone_state(sysid, x_m, 5.0, battery=0.75)):
             yield comms
 
@@ -74,7 +75,7 @@ async def test_start_from_the_cli_reaches_a_drone_with_one_start_time(
 ) -> None:
     port = unused_tcp_port_factory()
     received: list[MissionStart | MissionCommand] = []
-    async with drone(1, port, trust=gs_signer(tmp_path).public_key_hex) as comms:
+    async with drone(1, port, work=tmp_path, trust=gs_signer(tmp_path).public_key_hex) as comms:
         before = time.time()
         rc, out, err = await groundstation(
             "start", "--mission", MISSION, "--connect", ep(port), "--in", "30",
@@ -97,8 +98,8 @@ async def test_abort_to_one_drone_and_return_to_all_reach_their_drones(
     config = BusConfig(listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports])
     gs = gs_signer(tmp_path)
     trust = gs.public_key_hex
-    async with drone(1, ports[0], trust=trust) as one, drone(2, ports[1], trust=trust) as two, \
-            Bus.open(config) as bus:
+    async with drone(1, ports[0], work=tmp_path, trust=trust) as one, \
+            drone(2, ports[1], work=tmp_path, trust=trust) as two, Bus.open(config) as bus:
         report = await send_command(bus, KEYS, command_message(CommandKind.ABORT, "test"),
                                     signer=gs, drones=[2], expect=[2], repeat=3,
                                     interval_s=0.05)
@@ -126,7 +127,7 @@ async def test_return_from_the_cli_says_which_planned_drones_were_not_seen(
     plan = make_plan(2, mission=MISSION)
     save_plan(plan, tmp_path / "plan.yaml")
     port = unused_tcp_port_factory()
-    async with drone(1, port, trust=gs_signer(tmp_path).public_key_hex) as comms:
+    async with drone(1, port, work=tmp_path, trust=gs_signer(tmp_path).public_key_hex) as comms:
         rc, out, err = await groundstation(
             "return", str(tmp_path), "--connect", ep(port), "--wait", "1.5", "--repeat", "2",
             "--key-dir", str(tmp_path / "keys"))
@@ -137,13 +138,14 @@ async def test_return_from_the_cli_says_which_planned_drones_were_not_seen(
 
 
 async def test_monitor_once_shows_two_drones_then_one_vanishing(
-    unused_tcp_port_factory: Callable[[], int],
+    tmp_path: Path, unused_tcp_port_factory: Callable[[], int],
 ) -> None:
     ports = [unused_tcp_port_factory(), unused_tcp_port_factory()]
-    async with drone(1, ports[0], x_m=11.0), drone(2, ports[1], x_m=22.0):
+    async with drone(1, ports[0], work=tmp_path, x_m=11.0), \
+            drone(2, ports[1], work=tmp_path, x_m=22.0):
         rc, out, err = await groundstation(
             "monitor", "--mission", MISSION, "--once", "--duration", "2",
-            *[a for p in ports for a in ("--connect", ep(p))])
+            "--key-dir", str(tmp_path / "keys"), *[a for p in ports for a in ("--connect", ep(p))])
         assert rc == 0, err
         lines = out.strip().splitlines()
         assert lines[0].startswith(f"mission {MISSION}  drones 2 (ok 2)  targets 0")
@@ -156,12 +158,13 @@ async def test_monitor_once_shows_two_drones_then_one_vanishing(
     frames: list[str] = []
     view = SwarmView()
     config = BusConfig(listen=[ep(unused_tcp_port_factory())], connect=[ep(p) for p in ports])
-    async with drone(1, ports[0]), Bus.open(config) as bus:
+    async with drone(1, ports[0], work=tmp_path), Bus.open(config) as bus:
         t0 = time.monotonic()
         watcher = asyncio.create_task(watch(
             bus, KEYS, duration_s=None, interval_s=0.1, view=view,
+            auth=ground_station_auth(tmp_path / "keys", MISSION, [1, 2]),
             on_frame=lambda v, now: frames.append(render(v, now, MISSION))))
-        async with drone(2, ports[1]):
+        async with drone(2, ports[1], work=tmp_path):
             await wait_until_async("both drones ok",
                                    lambda: {1, 2} <= {s for s, d in view.drones.items()
                                                       if d.link(time.monotonic(), 2.0) == "ok"},
@@ -178,8 +181,12 @@ async def test_monitor_once_shows_two_drones_then_one_vanishing(
     assert vanished_after_s < 10
 
 
-def test_monitor_on_a_terminal_redraws_in_place(unused_tcp_port: int) -> None:
+def test_monitor_on_a_terminal_redraws_in_place(tmp_path: Path, unused_tcp_port: int) -> None:
     import pty
+
+    from swarmcore.nodeauth import generate_node_key
+
+    generate_node_key(tmp_path / "keys", 0)
     import subprocess
 
     leader, follower = pty.openpty()
@@ -187,7 +194,8 @@ def test_monitor_on_a_terminal_redraws_in_place(unused_tcp_port: int) -> None:
     try:  # a few small frames: they fit the terminal's buffer until read below
         proc = subprocess.run(
             [sys.executable, "-m", "groundstation.cli", "monitor", "--mission", MISSION,
-             "--duration", "1.6", "--interval", "0.5", "--listen", ep(unused_tcp_port)],
+             "--duration", "1.6", "--interval", "0.5", "--listen", ep(unused_tcp_port),
+             "--key-dir", str(tmp_path / "keys")],
             stdout=follower, stderr=subprocess.PIPE, env=env, cwd=ROOT, timeout=30, check=False)
     finally:
         os.close(follower)

@@ -21,7 +21,7 @@ from swarmcore.bus import Bus, BusConfig, QueueMode
 from swarmcore.wire import Channel, CommandKind, Keys, MissionCommand, MissionStart, encode
 from tests.support.comms import ep
 from tests.support.flight import Drone, Swarm
-from tests.support.keys import gs_signer, memory_signer
+from tests.support.keys import gs_auth, gs_signer, keyed, memory_signer
 from tests.support.plans import make_plan
 from tests.support.waits import wait_until_async
 from tests.unit.distribution.plans import make_plan as synthetic_plan
@@ -161,17 +161,19 @@ async def test_a_waiting_drone_given_the_key_ignores_an_outsiders_offer_and_take
     from tests.integration.distribution.helpers import Companion
 
     gs, intruder = gs_signer(tmp_path), memory_signer()
-    plan = synthetic_plan(1, mission=MISSION)
+    plan = keyed(synthetic_plan(1, mission=MISSION), tmp_path)
     gs_port = unused_tcp_port_factory()
     drone = await Companion.start(1, tmp_path, listen=unused_tcp_port_factory(),
                                   udp=unused_udp_port_factory(), connect=[gs_port],
                                   extra=["--gs-key", str(tmp_path / "keys" / PUBLIC_KEY_FILE)])
     try:
         async with Bus.open(BusConfig(listen=[ep(gs_port)])) as bus:
-            forged = await distribute(bus, plan, signer=intruder, timeout_s=3, resend_s=0.3)
+            forged = await distribute(bus, plan, signer=intruder, auth=gs_auth(tmp_path, plan),
+                                      timeout_s=3, resend_s=0.3)
             assert forged.timed_out and forged.deliveries[1].status is DeliveryStatus.OFFERED
             assert not drone.cache.exists()
-            genuine = await distribute(bus, plan, signer=gs, timeout_s=20, resend_s=0.3)
+            genuine = await distribute(bus, plan, signer=gs, auth=gs_auth(tmp_path, plan),
+                                       timeout_s=20, resend_s=0.3)
         assert genuine.ok, genuine.deliveries
         assert "refused a plan offer" in drone.text() and "bad_signature" in drone.text()
     finally:
