@@ -77,7 +77,7 @@ def node_files(cert_dir: Path, node: str) -> NodeFiles:
     return NodeFiles(cert_dir / CA_CERT, cert_dir / f"{node}.crt", cert_dir / f"{node}.key")
 
 
-def _write_private(path: Path, data: bytes) -> None:
+def write_private(path: Path, data: bytes) -> None:
     """Create or replace `path` with mode 0600 from the start (never wider, whatever the umask)."""
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     try:
@@ -138,7 +138,7 @@ def make_ca(cert_dir: Path, *, force: bool = False, days: int = CA_DAYS) -> Path
                        critical=False)
         .sign(key, hashes.SHA256())
     )
-    _write_private(key_path, _pem_key(key))
+    write_private(key_path, _pem_key(key))
     cert_path.write_bytes(_pem_cert(cert))
     return cert_path
 
@@ -202,7 +202,7 @@ def make_node_cert(cert_dir: Path, node: str, *, hosts: Iterable[str] = (), forc
                        critical=False)
         .sign(ca_key, hashes.SHA256())
     )
-    _write_private(files.private_key, _pem_key(key))
+    write_private(files.private_key, _pem_key(key))
     files.certificate.write_bytes(_pem_cert(cert))
     return files
 

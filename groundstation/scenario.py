@@ -91,6 +91,7 @@ class SimulationSpec:
     launch_distance_m: float = DEFAULT_LAUNCH_DISTANCE_M  # paper layout: launch points south
     home_alt_offsets_m: list[float] = field(default_factory=list)  # per drone, above the ground
     vehicle: VehicleProfile = SIM_VEHICLE  # the plan's energy figures and the stubs' pack
+    secure: bool = False  # TLS, access control, MAVLink signing (groundstation.secure_sim)
     extra_companion_args: list[str] = field(default_factory=list)
 
 

@@ -15,6 +15,11 @@
 4. stops every process it started (also on Ctrl-C or a failure), then writes the figures and
    `run/summary.json` (`groundstation.report`).
 
+With `--secure`, every zenoh session (the companions' and this process's) is on TLS
+(tls/127.0.0.1) with mutual authentication and the swarm's access control, under a CA and
+certificates made for the run in `run/tls/`, and each companion signs its MAVLink to its stub
+with a key made for the run (`groundstation.secure_sim`).
+
 Times given in a scenario (fault times) are mission seconds, i.e. simulated seconds since launch.
 """
 
@@ -53,6 +58,7 @@ from groundstation.scenario import (
     paper_area_geojson,
     points,
 )
+from groundstation.secure_sim import SecureRun
 from swarmcore.auth import Signer, generate_key_pair
 from swarmcore.bus import Bus, BusConfig, QueueMode
 from swarmcore.errors import ConfigError
@@ -163,6 +169,7 @@ class Simulation:
         ardu_ports = dict(zip(sysids, tcp_ports[len(sysids) : 2 * len(sysids)], strict=True))
         gs_port = tcp_ports[-1]
         spec = self.spec
+        security = SecureRun.prepare(self.out, plan.mission_id, sysids) if spec.secure else None
         with ProcessGroup(self.logs) as group:
             self.t0_wall_s = time.time()
             for sysid, mav_port in zip(sysids, mav_ports, strict=True):
@@ -199,6 +206,7 @@ class Simulation:
                             for name, value in VEHICLE_PARAMS[autopilot].items()
                             for arg in ("--param", f"{name}={value:g}")
                         ],
+                        *(security.stub_args() if security is not None else []),
                     ),
                 )
             for sysid, mav_port in zip(sysids, mav_ports, strict=True):
@@ -224,9 +232,8 @@ class Simulation:
                     str(self.logs),
                     "--scenario",
                     str(self.out / "scenario.yaml"),
-                    "--listen",
-                    f"tcp/127.0.0.1:{zenoh_ports[sysid]}",
-                    *[arg for c in connect for arg in ("--connect", c)],
+                    *self._bus_args(security, sysid, f"tcp/127.0.0.1:{zenoh_ports[sysid]}",
+                                    connect),
                 )
                 if spec.identify_hold_s is not None:
                     argv += ["--set", f"mission.identify_hold_s={spec.identify_hold_s}"]
@@ -238,6 +245,8 @@ class Simulation:
                     listen=[f"tcp/127.0.0.1:{gs_port}"],
                     connect=[f"tcp/127.0.0.1:{p}" for p in zenoh_ports.values()],
                 )
+            if security is not None:
+                bus_config = security.ground_station_bus(bus_config)
             try:
                 asyncio.run(self._watch(group, plan, Keys(plan.mission_id), bus_config))
             except KeyboardInterrupt:
@@ -250,6 +259,16 @@ class Simulation:
             "speedup": spec.speedup,
             "t0_wall_s": self.t0_wall_s,
         }
+
+    @staticmethod
+    def _bus_args(
+        security: SecureRun | None, sysid: int, listen: str, connect: list[str]
+    ) -> list[str]:
+        """A companion's zenoh flags: its endpoints, or with --secure its bus configuration
+        (the same endpoints over TLS) and the MAVLink signing key."""
+        if security is None:
+            return ["--listen", listen, *[arg for c in connect for arg in ("--connect", c)]]
+        return security.companion_args(sysid, listen, connect)
 
     def mission_time_s(self) -> float:
         return (time.time() - self.t0_wall_s) * self.spec.speedup
@@ -455,6 +474,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default="mesh",
         help="zenoh: companions in a full mesh, or all through this process as router",
     )
+    p.add_argument(
+        "--secure",
+        action="store_true",
+        help="zenoh over TLS with mutual authentication and access control by certificate, "
+        "MAVLink signing: CA, certificates and keys made for the run (in --out)",
+    )
     p.set_defaults(func=run)
 
 
@@ -499,9 +524,11 @@ def run(args: argparse.Namespace) -> int:
         launch_distance_m=args.launch_distance,
         home_alt_offsets_m=numbers(args.home_alt_offsets),
         vehicle=vehicle,
+        secure=args.secure,
     )
     print(
         f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "
+        f"{'secure (TLS, access control, MAVLink signing), ' if spec.secure else ''}"
         f"output in {out}",
         flush=True,
     )
