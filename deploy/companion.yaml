@@ -4,6 +4,7 @@ sysid: 1                                   # the autopilot's MAVLink system id (
 link: /dev/ttyAMA0,921600                  # TELEM2 of the flight controller (see README.md)
 log_dir: /var/log/sar                      # flight log drone<N>.jsonl and drone<N>.tlog
 signing_key_file: /etc/sar/mavlink.key     # 64 hex digits, the same key on the autopilot
+node_key_file: /etc/sar/node.key           # droneN_x25519.key (groundstation keys add-drone N)
 wait_for_start: true                       # take off only on the ground station's start command
 control_rate_hz: 20
 state_rate_hz: 10

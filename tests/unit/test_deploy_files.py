@@ -177,9 +177,10 @@ def test_keys_are_0600_to_the_service_user_and_configs_0640() -> None:
     companion = load_config(DEPLOY / "companion.yaml", {})
     argv = shlex.split(unit["ExecStart"])
     config_path, gs_key_path = (argv[argv.index(flag) + 1] for flag in ("--config", "--gs-key"))
-    assert companion.signing_key_file is not None
-    key = installs[str(companion.signing_key_file)]
-    assert (key.mode, key.owner, key.group, key.directory) == (0o600, user, group, False)
+    assert companion.signing_key_file is not None and companion.node_key_file is not None
+    for key_file in (companion.signing_key_file, companion.node_key_file):
+        key = installs[str(key_file)]
+        assert (key.mode, key.owner, key.group, key.directory) == (0o600, user, group, False)
     for path in (config_path, gs_key_path):
         config = installs[path]
         assert (config.mode, config.owner, config.group) == (0o640, "root", group), path
@@ -255,8 +256,8 @@ def test_the_unit_is_sandboxed(tmp_path: Path) -> None:
 def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Path) -> None:
     """The README's `install` commands run for real, in their order, under umask 000, their
     destinations moved under tmp_path (owners dropped: the test need not run as root); the
-    MAVLink key comes in on stdin as in the README's pipe, the ground station's public key from
-    the directory they run in. Only the directories a Debian system has exist
+    MAVLink key comes in on stdin as in the README's pipe, the ground station's public key and
+    the drone's node key from the directory they run in. Only the directories a Debian system has exist
     beforehand, so a directory the steps forget to make fails it."""
     tool = shutil.which("install")
     if tool is None:
@@ -268,6 +269,7 @@ def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Pat
     work.mkdir()
     (work / "deploy").symlink_to(DEPLOY)
     (work / "gs_ed25519.pub").write_text("ab" * 32 + "\n")
+    (work / "drone1_x25519.key").write_text("a private key\n")
     key = b"00" * 32 + b"\n"
     for argv in _readme_commands():
         if argv[0] != "install":
