@@ -40,7 +40,7 @@ from typing import Any
 
 import yaml
 
-from groundstation.distribute import distribute
+from groundstation.distribute import distribute, with_node_keys
 from groundstation.outdirs import RUN_MARKER, mark, may_replace
 from groundstation.planning.energy import load_profile
 from groundstation.processes import ProcessGroup, free_ports
@@ -63,8 +63,9 @@ from swarmcore.auth import Signer, generate_key_pair
 from swarmcore.bus import Bus, BusConfig, QueueMode
 from swarmcore.errors import ConfigError
 from swarmcore.geodesy import LocalTangentPlane
+from swarmcore.nodeauth import CheckedDecoder, ground_station_auth, node_key_name
 from swarmcore.plan import Plan, load_plan
-from swarmcore.wire import Channel, Keys, WireDecoder
+from swarmcore.wire import Channel, Keys
 
 logger = logging.getLogger(__name__)
 
@@ -150,7 +151,7 @@ class Simulation:
     # ------------------------------------------------------------------ run
     def run(self) -> dict[str, Any]:
         plan_dir = self.prepare()
-        plan = load_plan(plan_dir / "plan.yaml")
+        plan, _ = with_node_keys(load_plan(plan_dir / "plan.yaml"), self.out / "keys")
         for sysid in sorted(plan.drones):
             energy = plan.drone(sysid).energy
             if energy is not None:
@@ -232,6 +233,8 @@ class Simulation:
                     str(self.logs),
                     "--scenario",
                     str(self.out / "scenario.yaml"),
+                    "--node-key",
+                    str(self.out / "keys" / node_key_name(sysid)),
                     *self._bus_args(security, sysid, f"tcp/127.0.0.1:{zenoh_ports[sysid]}",
                                     connect),
                 )
@@ -279,7 +282,8 @@ class Simulation:
         spec = self.spec
         sysids = sorted(plan.drones)
         pending = sorted(spec.faults, key=lambda f: f.at_s)
-        decoder = WireDecoder(keys)
+        auth = ground_station_auth(self.out / "keys", plan.mission_id, plan.drones)
+        decoder = CheckedDecoder(keys, auth)
         phases: dict[int, str] = {}
         last_print = 0.0
         deadline = time.monotonic() + spec.timeout_s
@@ -288,8 +292,8 @@ class Simulation:
             bus.subscribe(keys.all_drones(Channel.STATE), QueueMode.LATEST) as states,
         ):
             signer = Signer.load(self.out / "keys")
-            result = await distribute(bus, plan, sysids, signer=signer, timeout_s=60.0,
-                                      resend_s=0.5)
+            result = await distribute(bus, plan, sysids, signer=signer, auth=auth,
+                                      timeout_s=60.0, resend_s=0.5)
             self.distribution = {
                 "accepted": result.accepted,
                 "missing": result.missing,
@@ -304,7 +308,7 @@ class Simulation:
                 print(f"simulate: no plan acknowledgement from {result.missing}", file=sys.stderr)
             while True:
                 while (sample := states.get_nowait()) is not None:
-                    message = decoder.decode(sample.key, sample.payload)
+                    message = decoder.decode(sample)
                     if message is not None and hasattr(message, "phase"):
                         phases[message.sender] = str(message.phase)
                 now_s = self.mission_time_s()
