@@ -755,6 +755,30 @@ def run_auth_cost(sizes: list[int], n: int, companion_cpu: float) -> list[dict[s
     return rows
 
 
+MAVLINK_FRAMES_PER_S = 100.0  # a companion's link: 20 setpoints out, ~80 telemetry frames in
+
+
+def run_mavlink_signing_cost(n: int, companion_cpu: float) -> dict[str, Any]:
+    """What checking MAVLink 2 signatures costs a companion (swarmcore.mavlink.signing), on a
+    real signed SET_POSITION_TARGET_LOCAL_NED frame."""
+    from swarmcore.mavlink import mavlink2
+    from swarmcore.mavlink.signing import signature_ok
+
+    key = bytes(range(32))
+    codec = mavlink2.MAVLink(None, srcSystem=1, srcComponent=191)
+    codec.signing.secret_key = key
+    codec.signing.sign_outgoing = True
+    codec.signing.timestamp = 1
+    message = mavlink2.MAVLink_set_position_target_local_ned_message(
+        1000, 1, 1, 8, 0b0000_1100_0111, 0, 0, 0, 4.9, 0.2, 0.0, 0, 0, 0, 0, 0.1)
+    frame = bytes(message.pack(codec))
+    assert signature_ok(key, frame)
+    check_us = _best_us(functools.partial(signature_ok, key, frame), n)
+    cores = MAVLINK_FRAMES_PER_S * check_us * 1e-6
+    return {"frame_bytes": len(frame), "check_us": check_us, "cores": cores,
+            "share": cores / companion_cpu}
+
+
 def auth_table(rows: list[dict[str, Any]], companion_cpu: float) -> str:
     lines = [
         "| drones | payload B | tags B | tag us | check us | Ed25519 verify us | checks/s | "
@@ -822,6 +846,11 @@ def main(argv: list[str] | None = None) -> int:
             print("\nTeammates' states tagged and checked (swarmcore.nodeauth), per companion "
                   f"at 10 Hz a drone; this process, best of 5 rounds of {args.auth_n}:\n")
             print(auth_table(rows, args.companion_cpu), flush=True)
+            mav = run_mavlink_signing_cost(args.auth_n, args.companion_cpu)
+            print(f"\nMAVLink 2 signature check ({mav['frame_bytes']}-byte signed "
+                  f"SET_POSITION_TARGET_LOCAL_NED): {mav['check_us']:.2f} us a frame; at "
+                  f"{MAVLINK_FRAMES_PER_S:g} frames/s {mav['cores'] * 1e3:.2f} ms/s "
+                  f"({mav['share']:.1%} of {args.companion_cpu:g} cores)", flush=True)
     finally:
         if work_ctx is not None:
             work_ctx.cleanup()

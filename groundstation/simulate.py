@@ -529,6 +529,7 @@ def run(args: argparse.Namespace) -> int:
         home_alt_offsets_m=numbers(args.home_alt_offsets),
         vehicle=vehicle,
         secure=args.secure,
+        topology=args.topology,
     )
     print(
         f"simulate: scenario {args.scenario}, {spec.drones} drones, speed-up {spec.speedup:g}, "

@@ -169,3 +169,17 @@ def test_cpu_sampler_window(ba: ModuleType) -> None:
     assert cores["companion"] == pytest.approx(0.5)
     assert cores["stub"] == pytest.approx((0.2 + 0.3) / 3.0)
     assert sampler.cores(5.0, 6.0) == {}
+
+
+def test_agent_auth_cost_part(ba: ModuleType) -> None:
+    rows = ba.run_auth_cost([3, 5], 50, 0.07)
+    assert [r["drones"] for r in rows] == [3, 5]
+    for r in rows:
+        assert r["attachment_bytes"] == 1 + 17 * r["drones"]  # the other drones and the GS
+        assert r["checks_per_s"] == (r["drones"] - 1) * 10
+        assert r["tag_us"] > 0 and r["check_us"] > 0 and r["ed25519_verify_us"] > 0
+    table = ba.auth_table(rows, 0.07).splitlines()
+    assert len(table) == 4 and table[2].startswith("| 3 | ")
+    mav = ba.run_mavlink_signing_cost(50, 0.07)
+    assert mav["frame_bytes"] > 13 and mav["check_us"] > 0
+    assert ba.build_parser().parse_args(["--auth-only"]).auth_only
