@@ -23,8 +23,8 @@ import pytest
 
 from groundstation.processes import Child, ProcessGroup
 from swarmcore.plan import load_plan
-from tests.support.keys import node_key_args
 from tests.support.flight import read_jsonl, wait_until
+from tests.support.keys import node_key_args
 from tests.support.plans import ORIGIN, SITE_GROUND_ALT_M, make_plan
 
 pytestmark = [pytest.mark.sitl, pytest.mark.integration, pytest.mark.slow,

@@ -257,8 +257,8 @@ def test_the_install_commands_leave_those_modes_whatever_the_umask(tmp_path: Pat
     """The README's `install` commands run for real, in their order, under umask 000, their
     destinations moved under tmp_path (owners dropped: the test need not run as root); the
     MAVLink key comes in on stdin as in the README's pipe, the ground station's public key and
-    the drone's node key from the directory they run in. Only the directories a Debian system has exist
-    beforehand, so a directory the steps forget to make fails it."""
+    the drone's node key from the directory they run in. Only the directories a Debian system
+    has exist beforehand, so a directory the steps forget to make fails it."""
     tool = shutil.which("install")
     if tool is None:
         pytest.skip("no install(1) here")
