@@ -12,7 +12,8 @@ else the companion stops with an error. While flying, offers of the plan in use 
 again and any other is rejected ("mission in progress").
 
 Plan offers and commands are obeyed only when signed by the ground station's key
-(swarmcore.auth): the one in `--gs-key FILE` (64 hex digits, `groundstation keys`), else with
+(swarmcore.auth): the one in `--gs-key FILE` (64 hex digits, `groundstation keys`; or the
+configuration's `gs_key_file`), else with
 `--plan` the one that plan names, else the one pinned with the first plan accepted over the bus
 (kept beside the plan cache, `<cache>.gs_key`), else the one the first offered plan names (then
 pinned). Without any key every command is refused.
@@ -44,7 +45,6 @@ from companion.comms.plan_intake import (
     wait_for_plan,
 )
 from companion.config import AgentConfig, load_config
-from swarmcore.auth import read_public_key
 from swarmcore.bus import Bus, BusConfig
 from swarmcore.errors import ConfigError, PlanError, SwarmError
 from swarmcore.logsetup import configure_logging
@@ -108,7 +108,7 @@ def build(args: argparse.Namespace) -> tuple[AgentConfig, Plan | None]:
         "sysid": args.sysid, "link": args.link, "plan": args.plan, "log_dir": args.log_dir,
         "state_dir": args.state_dir,
         "scenario": args.scenario, "signing_key_file": args.signing_key_file,
-        "node_key_file": args.node_key_file,
+        "node_key_file": args.node_key_file, "gs_key_file": args.gs_key,
         "wait_for_start": args.wait_for_start,
     }
     bus: dict[str, object] = {}
@@ -129,7 +129,7 @@ def build(args: argparse.Namespace) -> tuple[AgentConfig, Plan | None]:
         except ValueError as exc:
             raise ConfigError(f"--mission: {exc}") from None
     config.signing_key()  # a bad key file fails here, before anything is opened
-    gs_key = None if args.gs_key is None else read_public_key(args.gs_key)
+    gs_key = config.gs_key()
     config.node_key()
     if config.plan is None:
         return config, None
@@ -152,7 +152,7 @@ async def receive_plan(args: argparse.Namespace, config: AgentConfig) -> Plan:
         result = await wait_for_plan(
             bus, config.sysid, timeout_s=args.plan_wait, mission=args.mission,
             cache=plan_cache(args, config), reuse_cached=args.reuse_plan,
-            trusted_key=None if args.gs_key is None else read_public_key(args.gs_key),
+            trusted_key=config.gs_key(),
             envelope=config.envelope, node_key=config.node_key(),
         )
     logger.info("plan %s of mission %s (from the %s)", result.digest[:12],

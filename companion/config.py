@@ -8,6 +8,7 @@
     battery_capacity_mah: 3300         # the autopilot's BATT_CAPACITY; absent: inferred
     signing_key_file: /etc/sar/mavlink.key   # 32-byte key as 64 hex digits; absent: no signing
     node_key_file: /etc/sar/node.key         # droneN_x25519.key: tags what this drone publishes
+    gs_key_file: /etc/sar/gs_ed25519.pub     # trust only this ground station (else: pin the first)
     scenario: null                     # simulated detector scenario (simulation only)
     wait_for_start: false              # true: wait for a MissionStart from the ground station
     control_rate_hz: 20
@@ -68,6 +69,11 @@ class AgentConfig(BaseModel):
     signing_key_file: Path | None = Field(
         default=None, description="MAVLink 2 signing key (64 hex digits); absent: unsigned"
     )
+    gs_key_file: Path | None = Field(
+        default=None,
+        description="the ground station's public key (gs_ed25519.pub): trust only it for plans "
+        "and commands; absent: the plan's, or the one pinned with the first plan (swarmcore.auth)",
+    )
     node_key_file: Path | None = Field(
         default=None,
         description="this drone's node key (droneN_x25519.key, `groundstation keys add-drone`, "
@@ -123,6 +129,13 @@ class AgentConfig(BaseModel):
     @property
     def progress_dir(self) -> Path:
         return self.state_dir if self.state_dir is not None else self.log_dir / "state"
+
+    def gs_key(self) -> str | None:
+        """The ground station's public key (hex) from `gs_key_file`, None without one;
+        ConfigError (one line) if it cannot be read or is not a key."""
+        from swarmcore.auth import read_public_key
+
+        return None if self.gs_key_file is None else read_public_key(self.gs_key_file)
 
     def node_key_path(self) -> Path:
         from swarmcore.auth import default_key_dir

@@ -70,3 +70,33 @@ def test_companion_gs_key_that_is_not_a_key_is_a_one_line_error(
     assert err == [f"companion: {bad}: not hex (expected 64 hex digits)"]
     assert companion([*argv[:-1], str(tmp_path / "missing.pub")]) == 2
     assert "cannot read the ground station key" in capsys.readouterr().err
+
+
+def test_companion_takes_the_ground_station_key_and_its_node_key_from_its_configuration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`gs_key_file` and `node_key_file` in the configuration file, as deploy/ ships them: the
+    plan flown trusts that key, whatever key the plan names; a missing node key is one line."""
+    import argparse
+
+    from companion.cli import _parser, build
+    from companion.cli import main as companion
+    from swarmcore.auth import generate_key_pair
+    from tests.support.keys import node_key_args
+    from tests.support.plans import make_plan
+
+    make_plan(tmp_path / "work")  # names the key of work/keys
+    public = generate_key_pair(tmp_path / "gs")
+    node_key = node_key_args(tmp_path / "work", 1)[1]
+    config = tmp_path / "companion.yaml"
+    config.write_text(f"sysid: 1\nlink: udpin:127.0.0.1:1\nplan: {tmp_path / 'work' / 'plan'}\n"
+                      f"gs_key_file: {tmp_path / 'gs' / 'gs_ed25519.pub'}\n"
+                      f"node_key_file: {node_key}\n")
+    args: argparse.Namespace = _parser().parse_args(["--config", str(config)])
+    agent_config, plan = build(args)
+    assert plan is not None and plan.ground_station_key == public
+    assert agent_config.node_key_path() == Path(node_key)
+    config.write_text(config.read_text().replace(node_key, str(tmp_path / "none.key")))
+    assert companion(["--config", str(config)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"companion: no node key {tmp_path / 'none.key'}")
