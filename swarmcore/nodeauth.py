@@ -44,17 +44,18 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey, X25519PublicKey
 from cryptography.hazmat.primitives.kdf.hkdf import HKDF
 
-from swarmcore.bus import BusSample
+from swarmcore.bus import DRONE_OWN_CHANNELS, BusSample
 from swarmcore.errors import ConfigError
-from swarmcore.wire import GROUND_STATION_ID, Channel, DropReason, Keys, WireDecoder, WireModel
+from swarmcore.wire import GROUND_STATION_ID, DropReason, Keys, WireDecoder, WireModel
 
 DOMAIN = b"sar-swarm/node-tag/v1\n"
 VERSION = 1
 TAG_BYTES = 16
 WINDOW_S = 30.0
 """A tagged message is accepted within this many seconds of its sender's clock (either way)."""
-FROM_DRONES = frozenset({Channel.STATE, Channel.ALERT, Channel.PLAN_ACK})
-"""The channels drones publish on, each message tagged by its sender."""
+FROM_DRONES = frozenset(DRONE_OWN_CHANNELS)
+"""The channels drones publish on, each message tagged by its sender (the same the access
+control lets each drone's certificate publish on)."""
 
 
 # -- key files -------------------------------------------------------------------------------
