@@ -171,8 +171,9 @@ def swarm_access_control(mission_id: str | None, drone_ids: list[int]) -> dict[s
     """zenoh's `access_control` section for a swarm: the certificate of drone N (common name
     `drone<N>`) may put and declare liveliness only on its own keys (`sar/<m>/drone/N/state`,
     `alert`, `plan_ack`, `sar/<m>/alive/N`); the ground station's (`gs`) on every key of the
-    mission (plans, `cmd`, its `alive/gs`). Every certificate of the list may subscribe to and
-    query anything under `sar/` (zenoh refuses a subscription whose key expression is wider than
+    mission (plans, `cmd`, its `alive/gs`). Every certificate of the list may subscribe to,
+    query, and declare queryables (the drones' answers to late joiners, tagged by their sender)
+    on anything under `sar/` (zenoh refuses a subscription whose key expression is wider than
     the rule's: a companion waiting for its first plan subscribes to `sar/*/drone/N/plan`).
 
     Publications are checked as they come in (`ingress`), against the certificate of the peer
@@ -183,7 +184,7 @@ def swarm_access_control(mission_id: str | None, drone_ids: list[int]) -> dict[s
     root = Keys(mission_id).root if mission_id is not None else "sar/*"
     publish = ["put", "delete", "liveliness_token"]
     watch = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query",
-             "reply"]
+             "reply", "declare_queryable"]  # queryables: the drones' answers to late joiners
     rules: list[dict[str, Any]] = [
         {"id": "watch", "messages": watch, "flows": ["ingress", "egress"], "permission": "allow",
          "key_exprs": ["sar/**"]},
@@ -506,6 +507,41 @@ def _to_liveliness(sample: zenoh.Sample) -> LivelinessChange:
     return LivelinessChange(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
 
+class BusQuery:
+    """A query received by a queryable (`Bus.declare_queryable`), handed to the event loop:
+    its key expression, its parameters, and `reply` / `finish` (the querier's get ends once
+    every queryable it reached has finished; `finish` is idempotent)."""
+
+    def __init__(self, query: zenoh.Query) -> None:
+        self._query = query
+        self.key = str(query.key_expr)
+        self._parameters = query.parameters
+        self._done = False
+
+    def parameter(self, name: str) -> str | None:
+        """The value of the selector's parameter `name` (`key?name=value;...`), or None."""
+        value = self._parameters.get(name)
+        return None if value is None else str(value)
+
+    def reply(self, key: str, payload: bytes, *, attachment: bytes | None = None) -> None:
+        """Answer on `key` (it must match the query's key expression). BusError if zenoh
+        refuses (the query finished, the session closed)."""
+        if self._done:
+            raise BusError("the query is finished")
+        try:
+            self._query.reply(key, payload, attachment=attachment)
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot reply on {key}: {exc}") from exc
+
+    def finish(self) -> None:
+        """Tell zenoh this queryable has answered (the querier stops waiting for it)."""
+        if self._done:
+            return
+        self._done = True
+        with contextlib.suppress(Exception):  # a closed session: nothing to finalize
+            self._query.drop()
+
+
 class Bus:
     """One zenoh session with asyncio-friendly subscriptions. Open with `async with Bus.open()`."""
 
@@ -588,6 +624,73 @@ class Bus:
         subscription = Subscription(inbox, subscriber.undeclare)
         self._subscriptions.append(subscription)
         return subscription
+
+    def declare_queryable(self, key_expr: str, maxsize: int = 64) -> Subscription[BusQuery]:
+        """Queries on `key_expr`, as an `async for` of `BusQuery` (FIFO; a query arriving at a
+        full queue is dropped, counted, and its querier gets no answer from here). Answer each
+        with `reply`, then `finish` it."""
+        self._check_open()
+        inbox: _Inbox[BusQuery] = _Inbox(QueueMode.FIFO, maxsize)
+        loop = self._loop
+
+        def on_query(query: zenoh.Query) -> None:  # the bridge, as `_bridge` for samples
+            if inbox._closed or loop.is_closed():
+                return
+            try:
+                item = BusQuery(query)
+            except Exception as exc:  # a callback must never raise into zenoh
+                logger.warning("cannot convert a zenoh query: %r", exc)
+                return
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(inbox.push, item.key, item)
+
+        queryable = self._session.declare_queryable(key_expr, on_query)
+        subscription = Subscription(inbox, queryable.undeclare)
+        self._subscriptions.append(subscription)
+        return subscription
+
+    async def get(
+        self, selector: str, *, timeout_s: float = 2.0, maxsize: int = 256
+    ) -> list[BusSample]:
+        """Query `selector` (`key_expr?name=value;...`) and return the answers (the replies'
+        samples, attachments included) once every queryable reached has finished, or after
+        `timeout_s`. At most `maxsize` answers are kept; error replies are skipped."""
+        self._check_open()
+        if not timeout_s > 0.0:
+            raise ValueError("timeout_s must be positive")
+        answers: list[BusSample] = []
+        done = asyncio.Event()
+        loop = self._loop
+
+        def keep(sample: BusSample) -> None:
+            if len(answers) < maxsize:
+                answers.append(sample)
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            sample = reply.ok
+            if sample is None or loop.is_closed():
+                return
+            try:
+                converted = _to_bus_sample(sample)
+            except Exception as exc:  # a callback must never raise into zenoh
+                logger.warning("cannot convert a zenoh reply: %r", exc)
+                return
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(keep, converted)
+
+        def on_done() -> None:
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(done.set)
+
+        try:
+            self._session.get(selector, zenoh.handlers.Callback(on_reply, on_done),
+                              timeout=timeout_s)
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot query {selector}: {exc}") from exc
+        with contextlib.suppress(TimeoutError):  # zenoh ends it at timeout_s; a margin more
+            await asyncio.wait_for(done.wait(), timeout_s + 1.0)
+        await asyncio.sleep(0)  # replies scheduled just before the end are kept too
+        return list(answers)
 
     def declare_token(self, key: str) -> None:
         """A liveliness token on `key`, alive as long as this session (undeclared on close)."""

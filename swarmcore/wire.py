@@ -13,6 +13,7 @@ Key expressions (`<m>` is the mission id, `<id>` a drone's system id):
     sar/<m>/drone/<id>/cmd        MissionStart | MissionCommand, from the ground station, for <id>
     sar/<m>/cmd                   MissionStart | MissionCommand, from the ground station, for all
     sar/<m>/alive/<id>            liveliness token of drone <id> (`gs` for the ground station)
+    sar/<m>/drone/<id>/known      KnownState, drone <id>'s answer to a query (what it knows)
 
 Decoding never raises: `WireDecoder.decode` returns the message or None and counts every drop by
 reason (`DropReason`).
@@ -28,9 +29,9 @@ from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 
 SCHEMA_VERSION: Literal[1] = 1
 GROUND_STATION_ID = 0
@@ -221,6 +222,53 @@ class MissionCommand(WireModel):
     auth: Auth | None = Field(default=None, description="the ground station's signature")
 
 
+class KnownTarget(BaseModel):
+    """One target as a drone knows it: the furthest status it heard of (its own alerts and
+    its teammates'), with the estimate of that report."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    target_id: TargetId
+    kind: AlertKind
+    x_m: float
+    y_m: float
+    z_m: float = 0.0
+    confidence: Fraction
+    detector: DroneId = Field(description="the drone that first detected the target")
+    ring_radius_m: float | None = Field(default=None, gt=0.0)
+    reporter: DroneId = Field(description="the drone whose alert this status came from")
+
+
+MAX_KNOWN_TARGETS = 256
+
+
+class KnownState(WireModel):
+    """A drone's answer to "what do you know" (a zenoh query on its `known` key): the targets
+    it knows, its latest state, the start and last command it accepted. Late joiners (a
+    restarted companion, a monitor started late) learn the mission's state from these."""
+
+    type: Literal["known"] = "known"
+    sender: DroneId
+    nonce: str = Field(pattern=r"^[0-9a-f]{16,64}$",
+                       description="the asker's nonce, from the query's parameters")
+    targets: list[KnownTarget] = Field(default_factory=list, max_length=MAX_KNOWN_TARGETS)
+    state: Annotated[DroneState | DroneStatus, Field(discriminator="type")] | None = Field(
+        default=None, description="the latest state it published, if any"
+    )
+    started_unix_s: float | None = Field(
+        default=None, ge=0.0, description="the start time of the MissionStart it accepted"
+    )
+    command: CommandKind | None = Field(
+        default=None, description="the last MissionCommand it accepted"
+    )
+
+    @model_validator(mode="after")
+    def _own_state(self) -> Self:
+        if self.state is not None and self.state.sender != self.sender:
+            raise ValueError("a drone answers with its own state only")
+        return self
+
+
 SignedMessage = PlanOffer | MissionStart | MissionCommand
 """What only the ground station may send: accepted only when signed by its key."""
 
@@ -232,7 +280,8 @@ WireMessage = Annotated[
     | PlanOffer
     | PlanAck
     | MissionStart
-    | MissionCommand,
+    | MissionCommand
+    | KnownState,
     Field(discriminator="type"),
 ]
 _ADAPTER: TypeAdapter[WireMessage] = TypeAdapter(WireMessage)
@@ -254,6 +303,7 @@ class Channel(StrEnum):
     PLAN = "plan"
     PLAN_ACK = "plan_ack"
     CMD = "cmd"
+    KNOWN = "known"  # a queryable: the drone's answer to late joiners
 
 
 # Which message types each channel carries and who may send them there.
@@ -263,6 +313,7 @@ _CHANNEL_TYPES: dict[Channel, tuple[type[WireModel], ...]] = {
     Channel.PLAN: (PlanOffer,),
     Channel.PLAN_ACK: (PlanAck,),
     Channel.CMD: (MissionStart, MissionCommand),
+    Channel.KNOWN: (KnownState,),
 }
 _FROM_GROUND = {Channel.PLAN, Channel.CMD}
 
