@@ -19,6 +19,15 @@ dropped and counted (`unsigned`, `bad_signature`, `no_trusted_key`, `outside_win
 publishes carries its tags for every other node of the plan. Without `auth` nothing a teammate
 sends is accepted.
 
+Late joiners: the drone keeps a book of the targets it knows (`known_targets`: the furthest status
+of each target id from its own alerts and its teammates', with that report's estimate), its
+latest published state, and the start and last command it accepted, and answers zenoh queries on
+its `sar/<m>/drone/<id>/known` key with them (`KnownState`, tagged like everything it publishes;
+the asker's nonce in it). When a teammate's liveliness token appears, it asks that teammate
+(`ask_known`): a companion restarted mid-mission so learns the targets found before, checked
+like any teammate's message (tag, window, and the nonce it sent), and hands them to the mission
+machine as alerts (`drain_alerts`), which then treats a detection of one as known, not new.
+
     comms = DroneComms(bus, Keys("m1"), drone_id=1, clock=clock)
     async with asyncio.TaskGroup() as tg:
         tg.create_task(comms.run())
@@ -33,6 +42,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import secrets
 import threading
 import time
 from collections import Counter
@@ -41,17 +51,30 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from swarmcore.auth import Verifier
-from swarmcore.bus import Bus, BusError, BusSample, LivelinessChange, QueueMode, Subscription
+from swarmcore.bus import (
+    Bus,
+    BusError,
+    BusQuery,
+    BusSample,
+    LivelinessChange,
+    QueueMode,
+    Subscription,
+)
 from swarmcore.clock import Clock
 from swarmcore.logsetup import RateLimitedLog
 from swarmcore.nodeauth import FROM_DRONES, NodeAuth, SeqClock, seq_in_window
 from swarmcore.wire import (
     AUTH_REFUSALS,
+    MAX_KNOWN_TARGETS,
+    AlertKind,
     Channel,
+    CommandKind,
     DroneState,
     DroneStatus,
     DropReason,
     Keys,
+    KnownState,
+    KnownTarget,
     MissionCommand,
     MissionStart,
     PlanAck,
@@ -64,6 +87,37 @@ from swarmcore.wire import (
 )
 
 logger = logging.getLogger(__name__)
+
+KNOWN_RANK = {AlertKind.SUSPECTED: 0, AlertKind.DISMISSED: 1, AlertKind.CONFIRMED: 2,
+              AlertKind.IDENTIFIED: 3}
+"""A target's status only moves forward (companion.mission.targets has the same order)."""
+ASK_TIMEOUT_S = 2.0
+ASK_TRIES = 3  # a teammate that has not answered yet is asked again, at most this often
+
+
+def known_target(alert: TargetAlert) -> KnownTarget:
+    return KnownTarget(
+        target_id=alert.target_id, kind=alert.kind, x_m=alert.x_m, y_m=alert.y_m,
+        z_m=alert.z_m, confidence=alert.confidence, detector=alert.detector,
+        ring_radius_m=alert.ring_radius_m, reporter=alert.sender,
+    )
+
+
+def fold_known(book: dict[str, KnownTarget], target: KnownTarget) -> bool:
+    """Fold `target` into `book` (by id, the furthest status wins; a tie keeps the first);
+    True if it was new or moved the status forward. A full book takes no new id."""
+    old = book.get(target.target_id)
+    if old is None:
+        if len(book) >= MAX_KNOWN_TARGETS:
+            return False
+    elif KNOWN_RANK[target.kind] <= KNOWN_RANK[old.kind]:
+        return False
+    book[target.target_id] = target
+    return True
+
+
+def new_nonce() -> str:
+    return secrets.token_hex(16)
 
 
 
@@ -132,6 +186,14 @@ class DroneComms:
         self._plans: list[PlanOffer] = []
         self._events: list[PeerEvent] = []
         self._subscriptions: list[Subscription[WireModel]] = []
+        self._known: dict[str, KnownTarget] = {}
+        self._last_published: DroneState | DroneStatus | None = None
+        self._started_unix_s: float | None = None
+        self._last_command: CommandKind | None = None
+        self._to_ask: list[int] = []
+        self._ask_ready: asyncio.Event | None = None
+        self.answered_queries = 0
+        self.learned_targets = 0  # targets learned from teammates' answers (new or advanced)
         self.received_states = 0
         self._publish_failures = 0
 
@@ -157,10 +219,15 @@ class DroneComms:
                    **{f"teammate_{k}": v for k, v in self.teammate_refusals.items()}}
         stamped = self._stamp(state).model_copy(update={"refused": refused})
         self._put(Channel.STATE, stamped)
+        assert isinstance(stamped, DroneState | DroneStatus)
+        self._last_published = stamped
 
     def publish_alert(self, alert: TargetAlert) -> None:
         """Publish a target alert; sender, seq and time are filled in here."""
-        self._put(Channel.ALERT, self._stamp(alert))
+        stamped = self._stamp(alert)
+        self._put(Channel.ALERT, stamped)
+        assert isinstance(stamped, TargetAlert)
+        fold_known(self._known, known_target(stamped))
 
     def publish_plan_ack(self, digest: str, accepted: bool, reason: str = "") -> None:
         ack = PlanAck(
@@ -194,7 +261,10 @@ class DroneComms:
     # -- in ------------------------------------------------------------------------------
 
     async def run(self) -> None:
-        """Declare this drone's token, subscribe, and process what arrives until cancelled."""
+        """Declare this drone's queryable and token, subscribe, process what arrives and ask
+        teammates that appear what they know, until cancelled."""
+        known = self.bus.declare_queryable(self.keys.drone(self.drone_id, Channel.KNOWN))
+        self._ask_ready = asyncio.Event()
         self.bus.declare_token(self.keys.alive(self.drone_id))
         states = self.bus.subscribe_decoded(
             self.keys.all_drones(Channel.STATE), self._decode, QueueMode.LATEST, self._inbox_size
@@ -216,10 +286,13 @@ class DroneComms:
                 for subscription in self._subscriptions:
                     tg.create_task(self._consume(subscription))
                 tg.create_task(self._consume_liveliness(alive))
+                tg.create_task(self._serve_known(known))
+                tg.create_task(self._ask_joined())
         finally:
             for subscription in self._subscriptions:
                 subscription.close()
             alive.close()
+            known.close()
 
     def _decode(self, sample: BusSample) -> WireModel | None:
         """Runs on zenoh's threads: bad messages are dropped here and never take a queue slot."""
@@ -301,8 +374,13 @@ class DroneComms:
                 return
             self._last_alert_seq[message.sender] = message.seq
             self._alerts.append(message)
+            fold_known(self._known, known_target(message))
         elif isinstance(message, MissionStart | MissionCommand):
             self._commands.append(message)
+            if isinstance(message, MissionStart):
+                self._started_unix_s = message.start_unix_s
+            else:
+                self._last_command = message.kind
         elif isinstance(message, PlanOffer):
             self._plans.append(message)
 
@@ -342,6 +420,9 @@ class DroneComms:
             if drone_id not in self._alive:
                 self._alive.add(drone_id)
                 self._events.append(PeerEvent(drone_id, PeerEventKind.JOINED, now_s, None))
+                if self._ask_ready is not None:  # running: ask it what it knows
+                    self._to_ask.append(drone_id)
+                    self._ask_ready.set()
             return
         self._alive.discard(drone_id)
         record = self._peers.pop(drone_id, None)  # its last seq is kept: a restarted peer's
@@ -349,6 +430,103 @@ class DroneComms:
         last_state = record.state if record else None
         self._events.append(PeerEvent(drone_id, PeerEventKind.VANISHED, now_s, last_state))
         logger.warning("drone %d: teammate %d vanished (liveliness)", self.drone_id, drone_id)
+
+    # -- late joiners: what this drone knows, and asking teammates ------------------------
+
+    @property
+    def known_targets(self) -> dict[str, KnownTarget]:
+        """The targets this drone knows, by id: its alerts, its teammates', and their answers."""
+        return dict(self._known)
+
+    def known_state(self, nonce: str) -> KnownState:
+        """This drone's answer to a query carrying `nonce`."""
+        return KnownState(
+            sender=self.drone_id, seq=self._seq_clock.next(), t_s=self.clock.now_s(),
+            nonce=nonce, targets=list(self._known.values()), state=self._last_published,
+            started_unix_s=self._started_unix_s, command=self._last_command,
+        )
+
+    async def _serve_known(self, queries: Subscription[BusQuery]) -> None:
+        key = self.keys.drone(self.drone_id, Channel.KNOWN)
+        async for query in queries:
+            try:
+                nonce = query.parameter("nonce") or ""
+                try:
+                    answer = self.known_state(nonce)
+                except ValueError:  # no nonce, or not one of ours: no answer
+                    continue
+                payload = encode(answer)
+                attachment = None if self.auth is None else self.auth.tag(key, payload)
+                query.reply(key, payload, attachment=attachment)
+                self.answered_queries += 1
+            except BusError as exc:
+                logger.debug("drone %d: cannot answer a query: %s", self.drone_id, exc)
+            finally:
+                query.finish()
+
+    async def _ask_joined(self) -> None:
+        """Ask each teammate that appears what it knows (again, up to ASK_TRIES, while it
+        has not answered)."""
+        assert self._ask_ready is not None
+        tries: Counter[int] = Counter()
+        while True:
+            await self._ask_ready.wait()
+            self._ask_ready.clear()
+            asking, self._to_ask = self._to_ask, []
+            for drone_id in dict.fromkeys(asking):
+                tries[drone_id] += 1
+                answers = await self.ask_known(drone_id)
+                if answers == 0 and tries[drone_id] < ASK_TRIES and drone_id in self._alive:
+                    self._to_ask.append(drone_id)
+            if self._to_ask:
+                await self.clock.sleep(1.0)  # a teammate whose queryable is not known yet
+                self._ask_ready.set()
+
+    async def ask_known(self, drone_id: int | None = None,
+                        timeout_s: float = ASK_TIMEOUT_S) -> int:
+        """Ask teammate `drone_id` (None: every drone) what it knows; fold the checked answers
+        in (targets new to this drone, or further along, become alerts for `drain_alerts`).
+        The number of answers accepted."""
+        key = self.keys.drone(drone_id, Channel.KNOWN) if drone_id is not None else (
+            self.keys.all_drones(Channel.KNOWN))
+        nonce = new_nonce()
+        try:
+            samples = await self.bus.get(f"{key}?nonce={nonce}", timeout_s=timeout_s)
+        except BusError as exc:
+            logger.debug("drone %d: cannot ask %s: %s", self.drone_id, key, exc)
+            return 0
+        accepted = 0
+        for sample in samples:
+            info = self.keys.parse(sample.key)
+            if info is None or info.channel is not Channel.KNOWN or info.drone_id is None:
+                self._extra_drops[DropReason.UNKNOWN_KEY.value] += 1
+                continue
+            if info.drone_id == self.drone_id:
+                continue  # our own answer to a query for every drone
+            message = self._decode_teammate(sample, info.drone_id)
+            if message is None:
+                continue
+            if not isinstance(message, KnownState) or message.nonce != nonce:
+                with self._log_lock:  # an answer to another query: a replay
+                    self._teammate_drops[DropReason.REPLAYED.value] += 1
+                continue
+            accepted += 1
+            self._learn(message)
+        return accepted
+
+    def _learn(self, answer: KnownState) -> None:
+        for target in answer.targets:
+            if not fold_known(self._known, target):
+                continue
+            self.learned_targets += 1
+            self._alerts.append(TargetAlert(
+                sender=answer.sender, seq=answer.seq, t_s=answer.t_s, kind=target.kind,
+                target_id=target.target_id, x_m=target.x_m, y_m=target.y_m, z_m=target.z_m,
+                confidence=target.confidence, detector=target.detector,
+                ring_radius_m=target.ring_radius_m,
+            ))
+            logger.info("drone %d: learned %s %s from drone %d", self.drone_id,
+                        target.kind.value, target.target_id, answer.sender)
 
     def _log_drops(self) -> None:
         with self._log_lock:

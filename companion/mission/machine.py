@@ -576,15 +576,21 @@ def _new_target(
             orphaned=False,
         )
     else:
+        serial = state.next_serial  # past the ids already known (a restarted companion
+        # learns its own earlier targets from its teammates: T001-0001 may be taken)
+        for _ in range(len(state.targets)):
+            if book.find(state.targets, make_target_id(tick.config.drone_id, serial)) is None:
+                break
+            serial += 1
         record = TargetRecord(
-            make_target_id(tick.config.drone_id, state.next_serial),
+            make_target_id(tick.config.drone_id, serial),
             candidate.x_m,
             candidate.y_m,
             candidate.z_m,
             TargetStatus.SUSPECTED,
             tick.config.drone_id,
         )
-        state = replace(state, next_serial=state.next_serial + 1)
+        state = replace(state, next_serial=serial + 1)
     state = replace(state, targets=book.upsert(state.targets, record))
     tick.alert(AlertKind.SUSPECTED, record, candidate.confidence)
     return state, record
