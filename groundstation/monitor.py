@@ -20,6 +20,14 @@ On a terminal the frame is redrawn in place (ANSI cursor home + clear) every `--
 stdout is not a terminal (a pipe, a log) frames are printed one after the other, each headed by
 a `---` line. `--duration S` stops after S seconds, `--once` prints only the last frame (after
 `--duration`, default 2 s). The view (`SwarmView`) and the rendering (`render`) are pure.
+
+Started late, the monitor still shows what happened before: it asks the drones what they know
+(a zenoh query on `sar/<m>/drone/*/known`, at start and when a drone's token appears), and each
+drone answers with the targets it knows (suspected, confirmed, identified, dismissed, with their
+estimates), its latest state and the start and last command it accepted (`KnownState`). Answers
+are checked like states (the drone's tag for the ground station, the time window, the nonce
+asked with); a refused one is dropped and counted (`SwarmView.refused_answers`). A drone
+nobody can answer for (all companions down) is not recovered: only live drones answer.
 """
 
 from __future__ import annotations
@@ -28,26 +36,31 @@ import argparse
 import asyncio
 import contextlib
 import math
+import secrets
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from groundstation.distribute import add_bus_arguments, bus_config_from, plan_file
 from groundstation.keys import add_key_argument, key_dir_from
-from swarmcore.bus import Bus, QueueMode
+from swarmcore.bus import Bus, BusError, BusSample, QueueMode
 from swarmcore.errors import ConfigError
-from swarmcore.nodeauth import CheckedDecoder, NodeAuth, ground_station_auth
+from swarmcore.nodeauth import CheckedDecoder, NodeAuth, ground_station_auth, seq_in_window
 from swarmcore.plan import load_plan
 from swarmcore.wire import (
     MAX_DRONE_ID,
     AlertKind,
     Channel,
+    CommandKind,
     ControlHolder,
     DroneState,
     DroneStatus,
+    DropReason,
     Keys,
+    KnownState,
     PatrolProgress,
     Phase,
     TargetAlert,
@@ -71,7 +84,9 @@ class DroneView:
     status: DroneStatus | None = None  # its last pose-less state (no fresh position), if newer
     received_s: float | None = None  # monotonic time its last state arrived
     alive: bool | None = None  # liveliness token: True present, False vanished, None unknown
-    alerts: int = 0
+    alerts: int = 0  # alerts from it: received, or learned from answers (one per status)
+    started_unix_s: float | None = None  # the start it accepted, as its answer says
+    command: CommandKind | None = None  # the last command it accepted, as its answer says
 
     @property
     def refused(self) -> dict[str, int]:
@@ -103,6 +118,8 @@ class SwarmView:
 
     drones: dict[int, DroneView] = field(default_factory=dict)
     targets: dict[str, TargetView] = field(default_factory=dict)
+    known_answers: int = 0  # drones' answers to "what do you know" folded in
+    refused_answers: Counter[str] = field(default_factory=Counter)  # by DropReason value
 
     def _drone(self, sysid: int) -> DroneView:
         return self.drones.setdefault(sysid, DroneView(sysid))
@@ -128,6 +145,26 @@ class SwarmView:
             target.status = alert.kind
             target.x_m, target.y_m = alert.x_m, alert.y_m
         target.reporters.add(alert.sender)
+
+    def on_known(self, answer: KnownState, now_s: float) -> None:
+        """A drone's answer: the targets it knows, its latest state if none arrived yet, the
+        start and command it accepted."""
+        self.known_answers += 1
+        for known in answer.targets:
+            shown = self.targets.get(known.target_id)
+            if shown is not None and _RANK[known.kind] <= _RANK[shown.status]:
+                continue  # nothing new: already shown this far
+            self.on_alert(TargetAlert(  # as the reporter's alert (subclasses see it so too)
+                sender=known.reporter, t_s=answer.t_s, kind=known.kind,
+                target_id=known.target_id, x_m=known.x_m, y_m=known.y_m, z_m=known.z_m,
+                confidence=known.confidence, detector=known.detector,
+                ring_radius_m=known.ring_radius_m,
+            ))
+        drone = self._drone(answer.sender)
+        if answer.state is not None and drone.received_s is None:
+            self.on_state(answer.state, now_s)
+        drone.started_unix_s = answer.started_unix_s
+        drone.command = answer.command
 
     def on_liveliness(self, sysid: int, alive: bool) -> None:
         self._drone(sysid).alive = alive
@@ -199,6 +236,11 @@ def render(
         lines.append("refused ground station messages: " + "; ".join(
             f"drone {s}: " + ", ".join(f"{k} {n}" for k, n in sorted(r.items()))
             for s, r in refused.items()))
+    started = [d.started_unix_s for d in view.drones.values() if d.started_unix_s is not None]
+    commands = sorted({d.command.value for d in view.drones.values() if d.command is not None})
+    if started or commands:
+        when = time.strftime("%H:%M:%S UTC", time.gmtime(max(started))) if started else "-"
+        lines.append(f"mission start {when}  commands accepted: {', '.join(commands) or '-'}")
     if view.targets:
         lines.append(f"{'target':<10} {'status':<10} {'x_m':>8} {'y_m':>8} {'by':>3}  reported by")
     for target_id in sorted(view.targets):
@@ -207,6 +249,51 @@ def render(
         lines.append(f"{t.target_id:<10} {t.status.value:<10} {_num(t.x_m, 8)} {_num(t.y_m, 8)} "
                      f"{t.detector:>3}  {reporters}")
     return "\n".join(lines)
+
+
+ASK_TIMEOUT_S = 2.0
+ASK_TRIES = 3
+
+
+def decode_known(checked: CheckedDecoder, sample: BusSample, nonce: str) -> KnownState | None:
+    """A drone's answer to the query asked with `nonce`, checked as `CheckedDecoder` checks
+    what drones publish (the sender's tag for this node, the schema, the seq's window) and
+    carrying that nonce; None (dropped and counted in `checked.drops`) otherwise."""
+    info = checked.keys.parse(sample.key)
+    if info is None or info.channel is not Channel.KNOWN or info.drone_id is None:
+        checked.decoder.count(DropReason.UNKNOWN_KEY)
+        return None
+    auth = checked.auth
+    refused = (DropReason.NO_TRUSTED_KEY if auth is None else
+               auth.check(info.drone_id, sample.key, sample.payload, sample.attachment))
+    if refused is not None:
+        checked.decoder.count(refused)
+        return None
+    message = checked.decoder.decode(sample.key, sample.payload)
+    if message is None:
+        return None
+    if not seq_in_window(message.seq, time.time()):
+        checked.decoder.count(DropReason.OUTSIDE_WINDOW)
+        return None
+    if not isinstance(message, KnownState) or message.nonce != nonce:
+        checked.decoder.count(DropReason.REPLAYED)
+        return None
+    return message
+
+
+async def ask_known(bus: Bus, checked: CheckedDecoder, drone_id: int | None = None, *,
+                    timeout_s: float = ASK_TIMEOUT_S) -> list[KnownState]:
+    """Ask drone `drone_id` (None: every drone) what it knows; the checked answers."""
+    keys = checked.keys
+    key = keys.all_drones(Channel.KNOWN) if drone_id is None else keys.drone(drone_id,
+                                                                            Channel.KNOWN)
+    nonce = secrets.token_hex(16)
+    try:
+        samples = await bus.get(f"{key}?nonce={nonce}", timeout_s=timeout_s)
+    except BusError:
+        return []
+    answers = [decode_known(checked, sample, nonce) for sample in samples]
+    return [a for a in answers if a is not None]
 
 
 async def watch(
@@ -222,35 +309,67 @@ async def watch(
     """Fold what arrives on the bus into a view; call `on_frame(view, now_s)` every
     `interval_s` (and once at the end). Ends after `duration_s` (None: when cancelled). Only
     states and alerts carrying their sender's tag for `auth` (the ground station's node key,
-    swarmcore.nodeauth) are shown; without it none is."""
+    swarmcore.nodeauth) are shown; without it none is. What happened before it started comes
+    from the drones' answers (`ask_known`): every drone asked at the start, and each drone whose
+    token appears and has not answered yet (at most `ASK_TRIES` times)."""
     if not interval_s > 0.0:
         raise ValueError("interval_s must be positive")
     view = view if view is not None else SwarmView()
     decode = CheckedDecoder(keys, auth).decode
+    answer_check = CheckedDecoder(keys, auth)  # its drops are the refused answers
+    answers: list[KnownState] = []
+    asked: Counter[int] = Counter()
+    answered: set[int] = set()
+    asking: set[asyncio.Task[None]] = set()
+
+    async def ask(drone_id: int | None) -> None:
+        found = await ask_known(bus, answer_check, drone_id)
+        answers.extend(found)
+        answered.update(a.sender for a in found)
+
+    def start_asking(drone_id: int | None) -> None:
+        task = asyncio.create_task(ask(drone_id))
+        asking.add(task)
+        task.add_done_callback(asking.discard)
 
     start_s = time.monotonic()
     end_s = math.inf if duration_s is None else start_s + duration_s
     next_frame_s = start_s + interval_s
-    async with (
-        bus.subscribe_decoded(keys.all_drones(Channel.STATE), decode, QueueMode.LATEST) as states,
-        bus.subscribe_decoded(keys.all_drones(Channel.ALERT), decode, QueueMode.FIFO) as alerts,
-        bus.subscribe_liveliness(keys.all_alive) as alive,
-    ):
-        while True:
-            now_s = time.monotonic()
-            while (change := alive.get_nowait()) is not None:
-                sysid = keys.parse_alive(change.key)
-                if sysid is not None:
+    try:
+        async with (
+            bus.subscribe_decoded(keys.all_drones(Channel.STATE), decode,
+                                  QueueMode.LATEST) as states,
+            bus.subscribe_decoded(keys.all_drones(Channel.ALERT), decode,
+                                  QueueMode.FIFO) as alerts,
+            bus.subscribe_liveliness(keys.all_alive) as alive,
+        ):
+            start_asking(None)
+            while True:
+                now_s = time.monotonic()
+                while (change := alive.get_nowait()) is not None:
+                    sysid = keys.parse_alive(change.key)
+                    if sysid is None:
+                        continue
                     view.on_liveliness(sysid, change.alive)
-            for sub in (states, alerts):
-                while (message := sub.get_nowait()) is not None:
-                    view.apply(message, now_s)
-            if now_s >= end_s:
-                break
-            if on_frame is not None and now_s >= next_frame_s:
-                on_frame(view, now_s)
-                next_frame_s = now_s + interval_s
-            await asyncio.sleep(min(0.05, max(0.0, end_s - now_s)))
+                    if change.alive and sysid not in answered and asked[sysid] < ASK_TRIES:
+                        asked[sysid] += 1
+                        start_asking(sysid)
+                while answers:
+                    view.on_known(answers.pop(0), now_s)
+                view.refused_answers = answer_check.drops
+                for sub in (states, alerts):
+                    while (message := sub.get_nowait()) is not None:
+                        view.apply(message, now_s)
+                if now_s >= end_s:
+                    break
+                if on_frame is not None and now_s >= next_frame_s:
+                    on_frame(view, now_s)
+                    next_frame_s = now_s + interval_s
+                await asyncio.sleep(min(0.05, max(0.0, end_s - now_s)))
+    finally:
+        for task in list(asking):
+            task.cancel()
+        await asyncio.gather(*asking, return_exceptions=True)
     if on_frame is not None:
         on_frame(view, time.monotonic())
     return view
