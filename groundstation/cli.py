@@ -13,11 +13,12 @@ from types import ModuleType
 
 from groundstation import distribute, keys, monitor, operate, report, simulate
 from groundstation.planning import command as plan_command
+from groundstation.web import command as web
 from swarmcore.errors import SwarmError
 from swarmcore.logsetup import configure_logging
 
 _COMMANDS: tuple[ModuleType, ...] = (
-    plan_command, keys, distribute, operate, monitor, simulate, report,
+    plan_command, keys, distribute, operate, monitor, simulate, report, web,
 )
 
 
