@@ -12,8 +12,9 @@ its first life does before it is killed).
 (a drone patrolling, `tests.unit.mission.helpers`), each tick with the alerts drained from its
 comms, and with TARGET in its camera's view from 1 s after the restart on (a restarted companion
 takes longer than that to take its vehicle back). Every alert the machine emits is published.
-After 3 s it prints `done {json}`: the targets learned from teammates, the kinds it emitted, and
-what the same ticks emit without the learned alerts (the control: a new SUSPECTED).
+After 3 s it prints `done {json}`: the targets learned from teammates (and at which tick), the
+kinds it emitted, and what the same ticks emit without the learned alerts (the control: a new
+SUSPECTED).
 """
 
 from __future__ import annotations
@@ -49,9 +50,12 @@ async def _fly_over(comms: DroneComms) -> None:
     config = MissionConfig(drone_id=1)
     runner, control = patrolling(config), patrolling(config)
     learned: list[TargetAlert] = []
+    learned_tick: int | None = None
     for i in range(FLY_TICKS):
         alerts = tuple(comms.drain_alerts())
         learned.extend(alerts)
+        if alerts and learned_tick is None:
+            learned_tick = i
         frame = (seen(*TARGET),) if i >= SEEN_FROM_TICK else ()
         before = len(runner.alerts())
         runner.tick(alerts=alerts, detections=frame)
@@ -61,6 +65,7 @@ async def _fly_over(comms: DroneComms) -> None:
         await asyncio.sleep(TICK_S)
     _say("done " + json.dumps({
         "learned": [[a.target_id, a.kind.value, a.sender] for a in learned],
+        "learned_tick": learned_tick,
         "emitted": [[a.target_id, a.kind.value] for a in runner.alerts()],
         "control": [[a.target_id, a.kind.value] for a in control.alerts()],
         "known": sorted(comms.known_targets),

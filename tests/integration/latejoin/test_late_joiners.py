@@ -32,6 +32,7 @@ from swarmcore.wire import (
     encode,
     make_target_id,
 )
+from tests.integration.latejoin.drone_proc import SEEN_FROM_TICK, TICK_S
 from tests.support.comms import ep, running
 from tests.support.keys import drone_auth
 from tests.support.states import drone_state, target_alert
@@ -229,6 +230,9 @@ async def test_a_drone_killed_after_the_confirmation_and_restarted_does_not_anno
 
     # the restarted drone learned the target from drone 2's answer, tagged and checked ...
     assert [T1, "confirmed", 2] in done["learned"]
+    assert done["learned_tick"] < SEEN_FROM_TICK  # before the target came into view
+    print(f"restarted drone 1 learned T001-0001 at tick {done['learned_tick']} "
+          f"({done['learned_tick'] * TICK_S:.2f} s after its machine started)")
     assert T1 in done["known"]
     assert two.answered_queries >= 1
     # ... and, flying over it from 1 s after the restart on, announced nothing as new
