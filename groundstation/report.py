@@ -4,7 +4,8 @@ Reads `RUN/plan/plan.yaml`, the companions' flight logs `RUN/logs/drone<N>.jsonl
 vehicles' truth logs `RUN/logs/truth<N>.jsonl` (when present: a real flight has none, and then
 the companions' own telemetry stands in) and `RUN/scenario.yaml` (true target positions, when
 simulated). Writes `RUN/figures/fig3_trajectories.png`, `fig4_distances.png`, `fig5_controls.png`,
-`RUN/summary.json` and `RUN/summary.txt`.
+`RUN/summary.json` and `RUN/summary.txt`; with `--html`, also `RUN/report.html`
+(`groundstation.web.htmlreport`: the summary, the figures and the replayable trajectories).
 
 Time: every record carries `wall_s`; the report's mission time is (wall_s - start) x speed-up,
 with start the earliest record, so the logs of all drones and vehicles share one axis.
@@ -200,9 +201,16 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p = subparsers.add_parser("report", help="figures and a summary from a run's logs")
     p.add_argument("run", type=Path, help="run directory (plan/, logs/)")
     p.add_argument("--speedup", type=float, help="simulated / wall time (default: from logs)")
+    p.add_argument("--html", action="store_true",
+                   help="also RUN/report.html: one self-contained page, the summary, the "
+                   "figures and the trajectories replayable on the live map")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     summary = write_report(args.run, {"speedup": args.speedup} if args.speedup else None)
+    if args.html:
+        from groundstation.web.htmlreport import write_html
+
+        print(f"report: {write_html(args.run, summary, args.speedup)}")
     return 0 if summary["success"] else 1

@@ -298,7 +298,14 @@
         battery: s[6], footprint: fp, age_s: t - s[0] });
     }
     const targets = {};
-    const alerts = data.alerts.filter((a) => a.t <= t);
+    const alerts = [];
+    for (const a of data.alerts) {  // a drone's repeats of one alert up to t, on one line
+      if (a.t > t) break;
+      const last = alerts[alerts.length - 1];
+      if (last && last.kind === a.kind && last.target === a.target && last.drone === a.drone) {
+        last.count += 1; last.last_t = a.t; last.x = a.x; last.y = a.y;
+      } else alerts.push(Object.assign({}, a, { count: 1, last_t: a.t }));
+    }
     for (const a of alerts) {
       const old = targets[a.target];
       if (!old || RANK[a.kind] >= RANK[old.status]) {

@@ -3,7 +3,8 @@ the module: `groundstation web` connects to the simulation's zenoh session, a he
 opens the page, and the tests read the page's DOM in mission order: the three drones appear and
 move; drone 1's target appears when it detects it and turns identified (a screenshot then; with
 SAR_WEB_SCREENSHOT=PATH it is also saved there, e.g. docs/web-identified.png); a cancelled
-confirmation sends nothing; the abort button, confirmed, makes every drone land."""
+confirmation sends nothing; the abort button, confirmed, makes every drone land; a second map
+started after the identification shows the target; the run's HTML report replays it."""
 
 from __future__ import annotations
 
@@ -22,8 +23,10 @@ from typing import Any
 import pytest
 
 from groundstation.processes import ProcessGroup, free_port
+from groundstation.report import write_report
 from groundstation.scenario import SimulationSpec
 from groundstation.simulate import Simulation
+from groundstation.web.htmlreport import write_html
 from swarmcore.bus import BusConfig
 from swarmcore.plan import Plan
 from swarmcore.wire import Keys
@@ -164,6 +167,30 @@ def test_the_target_appears_when_drone_1_detects_it_and_turns_identified(
         shutil.copyfile(shot, os.environ["SAR_WEB_SCREENSHOT"])
 
 
+def test_a_map_started_after_the_identification_shows_the_target(mission: Mission) -> None:
+    """A second `groundstation web` started now learns the target from the drones' answers
+    (monitor.watch asks them what they know) and shows it identified."""
+    port = free_port(socket.SOCK_STREAM)
+    late = start_web([str(mission.out / "plan"), "--key-dir", str(mission.out / "keys"),
+                      "--connect", str(mission.sim.endpoint), "--http", f"127.0.0.1:{port}",
+                      "--read-only"], mission.out / "web-late.log")
+    driver = mission.driver
+    live_tab = driver.current_window_handle
+    try:
+        driver.switch_to.new_window("tab")
+        driver.get(f"http://127.0.0.1:{port}/")
+        wait_until("the late map shows the target identified",
+                   lambda: [t["status"] for t in read_page(driver)["targets"]]
+                   == ["identified"], 20.0, mission.alive)
+        page = read_page(driver)
+        assert page["targets"][0]["cells"][6] == "1"  # detected by drone 1
+        assert len(page["drones"]) == 3
+        driver.close()
+    finally:
+        driver.switch_to.window(live_tab)
+        stop(late)
+
+
 def test_a_cancelled_confirmation_sends_nothing(mission: Mission) -> None:
     driver = mission.driver
     driver.find_element("id", "btn-return").click()
@@ -193,6 +220,25 @@ def test_the_abort_button_confirmed_makes_every_drone_land(mission: Mission) -> 
                    if r.get("what") == "phase_change"]
         assert ("land", "operator abort") in changes, changes
         assert changes[-1][0] == "landed", changes
+
+
+def test_the_run_as_one_html_page_replays_on_the_same_map(mission: Mission) -> None:
+    summary = write_report(mission.out, mission.result)
+    path = write_html(mission.out, summary)
+    text = path.read_text()
+    assert "<script src" not in text and 'rel="stylesheet"' not in text  # all inlined
+    assert "https://" not in text and "http://" not in text.replace(
+        'xmlns="http://www.w3.org/2000/svg"', "").replace('"http://www.w3.org/2000/svg"', "")
+    driver = mission.driver
+    driver.get(path.as_uri())
+    page = read_page(driver)
+    assert page["conn"] == "replay" and page["mission"] == "paper"
+    assert [t["status"] for t in page["targets"]] == ["identified"]  # at the end of the run
+    assert {d["id"] for d in page["drawn_drones"]} == {f"drone-{s}" for s in DRONES}
+    assert len(driver.find_elements("css selector", "#report img")) >= 3  # the figures
+    driver.execute_script("const s = document.getElementById('replay-t'); s.value = 0; "
+                          "s.oninput();")
+    assert read_page(driver)["targets"] == []  # before the detection: no target yet
 
 
 def _records(mission: Mission, sysid: int) -> list[dict[str, Any]]:
