@@ -130,7 +130,9 @@
     line.setAttribute("x1", d.x); line.setAttribute("y1", -d.y);
     line.setAttribute("x2", d.x + len * Math.cos(d.yaw)); line.setAttribute("y2", -d.y - len * Math.sin(d.yaw));
     text.setAttribute("x", d.x + font * 0.8); text.setAttribute("y", -d.y - font * 0.8);
-    text.textContent = `${d.id} ${d.phase || ""}`;
+    text.textContent = String(d.id);
+    const tip = g.querySelector("title") || el("title", {}, g);
+    tip.textContent = `drone ${d.id}: ${d.phase || "-"}, ${d.control || "-"}`;
     const trail = view.trails[d.id] || (view.trails[d.id] = []);
     const last = trail[trail.length - 1];
     if (!last || Math.hypot(last[0] - d.x, last[1] - d.y) >= 1.0) trail.push([d.x, d.y]);

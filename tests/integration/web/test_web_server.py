@@ -165,6 +165,7 @@ async def test_several_pages_at_once(web: Web) -> None:
                 await ws.close()
 
 
+@pytest.mark.slow
 def test_a_page_that_loses_its_server_says_so_and_reconnects(web: Web) -> None:
     with chromium() as driver:
         driver.get(web.url + "/")
