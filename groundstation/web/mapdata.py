@@ -24,6 +24,7 @@ import json
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -109,7 +110,7 @@ class MapView(SwarmView):
     alert_log: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=ALERT_LOG))
     extras: dict[str, TargetExtra] = field(default_factory=dict)
     trails: dict[int, deque[tuple[float, float]]] = field(default_factory=dict)
-    wall: Any = time.time
+    wall: Callable[[], float] = time.time  # the alerts' times, UTC seconds
 
     def on_alert(self, alert: TargetAlert) -> None:
         super().on_alert(alert)

@@ -134,7 +134,7 @@ def test_a_frame_shows_state_control_link_and_age() -> None:
 def test_alerts_are_time_ordered_repeats_counted_and_the_target_keeps_its_furthest_status(
 ) -> None:
     clock = iter(range(100, 200))
-    view = MapView(wall=lambda: next(clock))
+    view = MapView(wall=lambda: float(next(clock)))
     view.on_alert(target_alert(1, AlertKind.SUSPECTED, "T001-0001", 26.0, 71.0))
     for _ in range(3):
         view.on_alert(target_alert(1, AlertKind.CONFIRMED, "T001-0001", 26.4, 72.3))
