@@ -55,11 +55,12 @@ def web(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Web]:
         drone_auth(work, MISSION, sysid, [1, 2])  # node keys for the gs and drones 1, 2
     bus_port, http_port = free_port(socket.SOCK_STREAM), free_port(socket.SOCK_STREAM)
     args = _web_args(work, bus_port, http_port)
-    proc = start_web(args, work / "web.log")
+    server = Web(start_web(args, work / "web.log"), f"http://127.0.0.1:{http_port}", bus_port,
+                 work, args)
     try:
-        yield Web(proc, f"http://127.0.0.1:{http_port}", bus_port, work, args)
+        yield server
     finally:
-        stop(proc)
+        stop(server.proc)  # the one running now (the reconnection test starts a new one)
 
 
 @pytest.fixture
