@@ -253,6 +253,9 @@ def render(
 
 ASK_TIMEOUT_S = 2.0
 ASK_TRIES = 3
+ASK_ALL_AT_S = (0.0, 1.0, 3.0)
+"""When `watch` asks every drone, in seconds after it started (its routes to the drones'
+queryables may not be known yet at the first)."""
 
 
 def decode_known(checked: CheckedDecoder, sample: BusSample, nonce: str) -> KnownState | None:
@@ -310,8 +313,8 @@ async def watch(
     `interval_s` (and once at the end). Ends after `duration_s` (None: when cancelled). Only
     states and alerts carrying their sender's tag for `auth` (the ground station's node key,
     swarmcore.nodeauth) are shown; without it none is. What happened before it started comes
-    from the drones' answers (`ask_known`): every drone asked at the start, and each drone whose
-    token appears and has not answered yet (at most `ASK_TRIES` times)."""
+    from the drones' answers (`ask_known`): every drone asked at `ASK_ALL_AT_S`, and each drone
+    whose token appears and has not answered yet (at most `ASK_TRIES` times)."""
     if not interval_s > 0.0:
         raise ValueError("interval_s must be positive")
     view = view if view is not None else SwarmView()
@@ -343,9 +346,12 @@ async def watch(
                                   QueueMode.FIFO) as alerts,
             bus.subscribe_liveliness(keys.all_alive) as alive,
         ):
-            start_asking(None)
+            ask_all_at_s = [start_s + t_s for t_s in ASK_ALL_AT_S]
             while True:
                 now_s = time.monotonic()
+                while ask_all_at_s and now_s >= ask_all_at_s[0]:
+                    ask_all_at_s.pop(0)
+                    start_asking(None)
                 while (change := alive.get_nowait()) is not None:
                     sysid = keys.parse_alive(change.key)
                     if sysid is None:

@@ -186,22 +186,36 @@ async def test_forged_and_untagged_answers_are_dropped_and_counted(
             Bus.open(BusConfig(listen=[ep(p2)], connect=[ep(p1)])) as intruder:
         queries = await _serve_forged(intruder, tmp_path)
         try:
-            # drone 2 asking every drone gets the two forged answers only
-            await wait_until_async("drone 2 to reach the intruder", lambda: bool(two.bus.peers()),
-                                   5.0)
-            accepted = await two.ask_known(None)
+            # drone 2 asking every drone gets the two forged answers only (asked again while
+            # the intruder's queryable is not known to drone 2's session yet)
+            accepted = 0
+            for _ in range(20):
+                accepted += await two.ask_known(None, timeout_s=0.5)
+                if two.teammate_refusals:
+                    break
             assert accepted == 0 and fake_id not in two.known_targets
             assert two.teammate_refusals == {"unsigned": 1, "bad_signature": 1}
             assert not two.drain_alerts()
             # and so does a monitor
             gs = ground_station_auth(tmp_path / "keys", MISSION, NODES)
+            view = SwarmView()
             async with Bus.open(BusConfig(listen=[ep(p_gs)], connect=[ep(p1), ep(p2)])) as bus:
-                view = await watch(bus, KEYS, duration_s=1.5, interval_s=0.5, auth=gs)
+                task = asyncio.create_task(watch(bus, KEYS, duration_s=None, interval_s=0.1,
+                                                 view=view, auth=gs))
+                try:
+                    await wait_until_async(
+                        "the monitor to refuse both forged answers and take drone 2's",
+                        lambda: view.refused_answers["unsigned"] >= 1
+                        and view.refused_answers["bad_signature"] >= 1
+                        and view.known_answers >= 1, 10.0)
+                finally:
+                    task.cancel()
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await task
         finally:
             queries.close()
     assert fake_id not in view.targets
-    assert view.refused_answers["unsigned"] >= 1 and view.refused_answers["bad_signature"] >= 1
-    assert view.known_answers >= 1  # drone 2's own, genuine answer
+    assert set(view.refused_answers) == {"unsigned", "bad_signature"}
 
 
 @pytest.mark.slow
