@@ -26,7 +26,12 @@ from tests.support.states import drone_state, target_alert
 KEYS = Keys("m")
 GS = memory_signer()
 AUTHS = memory_auths("m", [0, 1, 2, 3])
-NOW_US = int(time.time() * 1e6)  # teammates' seqs: their wall clock in microseconds
+NOW_US = int(time.time() * 1e6)  # teammates' seqs: their wall clock in microseconds; the
+# receiver's wall clock is held at this instant (the 30 s window is judged against it)
+
+
+def fixed_wall() -> float:
+    return NOW_US / 1e6
 
 
 class FakeBus:
@@ -42,7 +47,7 @@ def comms(clock: ManualClock) -> tuple[DroneComms, FakeBus]:
     bus = FakeBus()
     verifier = Verifier(GS.public_key_hex)
     return DroneComms(bus, KEYS, 1, clock, stale_after_s=2.0,  # type: ignore[arg-type]
-                      verifier=verifier, auth=AUTHS[1]), bus
+                      verifier=verifier, auth=AUTHS[1], wall=fixed_wall), bus
 
 
 def from_teammate(me: DroneComms, message: WireModel, channel: Channel = Channel.STATE,
@@ -139,13 +144,11 @@ def test_without_a_trusted_key_every_command_is_refused() -> None:
 def test_published_messages_are_stamped_and_decodable() -> None:
     clock = ManualClock(start_s=7.0)
     me, bus = comms(clock)
-    before_us = time.time() * 1e6
     me.publish_state(drone_state(1, seq=0))
-    me.publish_state(drone_state(1, seq=0))
+    me.publish_state(drone_state(1, seq=0))  # the same microsecond: the seq still goes up
     decoder = WireDecoder(KEYS)
     decoded = [decoder.decode(k, p) for k, p, _ in bus.sent]
-    seqs = [m.seq for m in decoded if m]
-    assert len(seqs) == 2 and before_us <= seqs[0] < seqs[1] <= time.time() * 1e6
+    assert [m.seq for m in decoded if m] == [NOW_US, NOW_US + 1]
     assert all(m is not None and m.t_s == 7.0 and m.sender == 1 for m in decoded)
     for key, payload, attachment in bus.sent:  # tagged for every other node
         for node in (0, 2, 3):
@@ -199,6 +202,6 @@ def test_teammates_messages_without_their_senders_tag_never_reach_the_mission() 
 
 
 def test_without_node_keys_no_teammate_is_heard() -> None:
-    me = DroneComms(FakeBus(), KEYS, 1, ManualClock())  # type: ignore[arg-type]
+    me = DroneComms(FakeBus(), KEYS, 1, ManualClock(), wall=fixed_wall)  # type: ignore[arg-type]
     from_teammate(me, drone_state(2, seq=NOW_US))
     assert me.peers() == {} and me.teammate_refusals == {"no_trusted_key": 1}
