@@ -6,16 +6,19 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from groundstation.report import write_report
 from groundstation.runlogs import RunLogs
 from groundstation.scenario import Fault, SimulationSpec
 from groundstation.simulate import Simulation
+from swarmcore.bus import BusConfig
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(600)]
 
@@ -53,8 +56,12 @@ def bearings_deg(out: Path, t_s: float, centre: tuple[float, float]) -> list[flo
 
 
 def test_the_papers_scenario(tmp_path: Path) -> None:
-    summary, out = fly(tmp_path)
+    """The paper's mission, flown with `--secure` as a field deployment flies it: zenoh on TLS
+    with mutual authentication and the swarm's access control, MAVLink signing between every
+    companion and its stub (the plain mode flies in the other scenarios here and in tests/web)."""
+    summary, out = fly(tmp_path, secure=True)
     assert summary["success"], summary["checks"]
+    check_secure_run(out)
     [target] = summary["targets"]
     assert target["detecting_drone"] == 1
     assert target["detected_s"] < target["confirmed_s"] < target["identified_s"]
@@ -91,6 +98,42 @@ def test_the_papers_scenario(tmp_path: Path) -> None:
         assert leg["max_outside_area_m"] < 1.0, (sysid, leg)
     for sysid, error in quality["patrol_tracking_error_m"].items():
         assert error["p95"] < 1.5, (sysid, error)
+
+
+TEAMMATE_REFUSALS = {"no_trusted_key", "unsigned", "malformed_signature", "bad_signature",
+                     "outside_window", "replayed"}
+
+
+def check_secure_run(out: Path) -> None:
+    """What `simulate --secure` promises: every companion's bus on tls/127.0.0.1 with the access
+    control, the run's TLS and MAVLink keys 0600, every MAVLink 2 frame of each companion's link
+    signed, and no teammate message refused anywhere (each came tagged by its sender)."""
+    for sysid in (1, 2, 3):
+        bus = BusConfig.from_file(out / "bus" / f"drone{sysid}.yaml")
+        assert bus.tls is not None and bus.access_control is not None
+        assert all(e.startswith("tls/127.0.0.1:") for e in [*bus.listen, *bus.connect])
+        assert bus.tls.certificate == out / "tls" / f"drone{sysid}.crt"
+        assert os.stat(out / "tls" / f"drone{sysid}.key").st_mode & 0o777 == 0o600
+        signed, unsigned = mavlink2_frames(out / "logs" / f"drone{sysid}.tlog")
+        assert signed > 100 and unsigned == 0, (sysid, signed, unsigned)
+        drops = end_record(out, sysid)["comms_drops"]
+        assert not {k: v for k, v in drops.items() if k in TEAMMATE_REFUSALS}, (sysid, drops)
+    assert os.stat(out / "keys" / "mavlink.key").st_mode & 0o777 == 0o600
+
+
+def mavlink2_frames(tlog: Path) -> tuple[int, int]:
+    """(signed, unsigned) MAVLink 2 frames in a .tlog, by their header's incompat flags."""
+    log = mavutil.mavlink_connection(str(tlog))
+    signed = unsigned = 0
+    try:
+        while (message := log.recv_msg()) is not None:
+            frame = message.get_msgbuf()
+            if frame[:1] == b"\xfd":
+                is_signed = bool(frame[2] & 0x01)
+                signed, unsigned = signed + is_signed, unsigned + (not is_signed)
+    finally:
+        log.close()
+    return signed, unsigned
 
 
 def test_six_drones_two_targets_and_a_malformed_message_burst(tmp_path: Path) -> None:
