@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import ipaddress
-import os
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from swarmcore.auth import default_key_dir
 from swarmcore.bus import GROUND_STATION_NAME, TlsConfig, drone_common_name
 from swarmcore.errors import ConfigError
+from swarmcore.keyfiles import write_private
 from swarmcore.wire import MAX_DRONE_ID
 
 CA_CERT = "ca.crt"
@@ -75,17 +75,6 @@ class NodeFiles:
 
 def node_files(cert_dir: Path, node: str) -> NodeFiles:
     return NodeFiles(cert_dir / CA_CERT, cert_dir / f"{node}.crt", cert_dir / f"{node}.key")
-
-
-def write_private(path: Path, data: bytes) -> None:
-    """Create or replace `path` with mode 0600 from the start (never wider, whatever the umask)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    try:
-        os.fchmod(fd, 0o600)
-        os.write(fd, data)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _refuse_overwrite(paths: Iterable[Path], force: bool, what: str) -> None:

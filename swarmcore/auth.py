@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import os
-import stat
 import threading
 import time
 from collections.abc import Callable
@@ -40,6 +39,7 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 from swarmcore.errors import ConfigError
+from swarmcore.keyfiles import hex_key_bytes, load_private_pem, write_private
 from swarmcore.wire import Auth, DropReason, SignedMessage
 
 WINDOW_S = 30.0
@@ -73,13 +73,8 @@ def public_key_hex(key: Ed25519PublicKey) -> str:
 
 def parse_public_key(text: str, source: str = "public key") -> Ed25519PublicKey:
     """An Ed25519 public key from 64 hex digits; ConfigError (one line) if it is not one."""
-    try:
-        raw = bytes.fromhex(text.strip())
-    except ValueError:
-        raise ConfigError(f"{source}: not hex (expected 64 hex digits)") from None
-    if len(raw) != 32:
-        raise ConfigError(f"{source}: {len(raw)} bytes, an Ed25519 public key has 32")
-    return Ed25519PublicKey.from_public_bytes(raw)
+    return Ed25519PublicKey.from_public_bytes(
+        hex_key_bytes(text, source, "an Ed25519 public key"))
 
 
 def read_public_key(path: Path) -> str:
@@ -93,16 +88,6 @@ def read_public_key(path: Path) -> str:
     return public_key_hex(parse_public_key(text, str(path)))
 
 
-def _write_private(path: Path, data: bytes) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    try:
-        os.fchmod(fd, 0o600)
-        os.write(fd, data)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def generate_key_pair(key_dir: Path, *, force: bool = False) -> str:
     """A new key pair in `key_dir` (made 0700 if new); the public key (hex). ConfigError if a
     private key is there already and not `force`."""
@@ -114,7 +99,7 @@ def generate_key_pair(key_dir: Path, *, force: bool = False) -> str:
     key = Ed25519PrivateKey.generate()
     pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                             serialization.NoEncryption())
-    _write_private(private, pem)
+    write_private(private, pem)
     public = public_key_hex(key.public_key())
     (key_dir / PUBLIC_KEY_FILE).write_text(public + "\n")
     return public
@@ -122,25 +107,10 @@ def generate_key_pair(key_dir: Path, *, force: bool = False) -> str:
 
 def load_private_key(key_dir: Path) -> Ed25519PrivateKey:
     """The private key in `key_dir`; ConfigError if missing, unreadable, or readable by others."""
-    path = key_dir / PRIVATE_KEY_FILE
-    try:
-        mode = path.stat().st_mode
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"no ground station key {path}: run `groundstation keys init "
-                          f"--dir {key_dir}`") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read the ground station key {path}: {exc.strerror}") from None
-    if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ConfigError(f"{path} is accessible by group or others (mode "
-                          f"{stat.S_IMODE(mode):04o}): chmod 600 {path}")
-    try:
-        key = serialization.load_pem_private_key(data, password=None)
-    except (ValueError, TypeError):
-        raise ConfigError(f"{path} is not a PEM private key") from None
-    if not isinstance(key, Ed25519PrivateKey):
-        raise ConfigError(f"{path} is not an Ed25519 key")
-    return key
+    return load_private_pem(key_dir / PRIVATE_KEY_FILE, "ground station key",
+                            Ed25519PrivateKey,  # type: ignore[type-abstract]
+                            kind="Ed25519",
+                            missing=f"run `groundstation keys init --dir {key_dir}`")
 
 
 class Signer:

@@ -34,8 +34,6 @@ import asyncio
 import contextlib
 import json
 import logging
-import os
-import stat
 import threading
 from collections import OrderedDict
 from collections.abc import AsyncIterator, Callable
@@ -51,6 +49,7 @@ from cryptography.hazmat.primitives import serialization
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from swarmcore.errors import ConfigError, SwarmError
+from swarmcore.keyfiles import read_private
 from swarmcore.wire import Channel, Keys
 from swarmcore.yamlfile import read_mapping, validated
 
@@ -109,11 +108,8 @@ class TlsConfig(BaseModel):
                 x509.load_pem_x509_certificates(data)
             except ValueError:
                 raise ConfigError(f"TLS {what} {path} is not a PEM certificate") from None
-        data = _read(self.private_key, "TLS private key")
-        mode = os.stat(self.private_key).st_mode
-        if mode & (stat.S_IRWXG | stat.S_IRWXO):
-            raise ConfigError(f"TLS private key {self.private_key} is accessible by group or "
-                              f"others (mode {stat.S_IMODE(mode):04o}): chmod 600 it")
+        data = read_private(self.private_key, "TLS private key",
+                            missing="make it with `groundstation keys cert`")
         try:
             serialization.load_pem_private_key(data, password=None)
         except (ValueError, TypeError):

@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-import os
-import stat
 import threading
 import time
 from collections import Counter
@@ -46,6 +44,7 @@ from cryptography.hazmat.primitives.kdf.hkdf import HKDF
 
 from swarmcore.bus import DRONE_OWN_CHANNELS, BusSample
 from swarmcore.errors import ConfigError
+from swarmcore.keyfiles import hex_key_bytes, load_private_pem, write_private
 from swarmcore.wire import GROUND_STATION_ID, DropReason, Keys, WireDecoder, WireModel
 
 DOMAIN = b"sar-swarm/node-tag/v1\n"
@@ -72,13 +71,8 @@ def public_hex(key: X25519PublicKey) -> str:
 
 def parse_node_public_key(text: str, source: str = "node key") -> X25519PublicKey:
     """An X25519 public key from 64 hex digits; ConfigError (one line) if it is not one."""
-    try:
-        raw = bytes.fromhex(text.strip())
-    except ValueError:
-        raise ConfigError(f"{source}: not hex (expected 64 hex digits)") from None
-    if len(raw) != 32:
-        raise ConfigError(f"{source}: {len(raw)} bytes, an X25519 public key has 32")
-    return X25519PublicKey.from_public_bytes(raw)
+    return X25519PublicKey.from_public_bytes(
+        hex_key_bytes(text, source, "an X25519 public key"))
 
 
 def generate_node_key(key_dir: Path, node_id: int, *, force: bool = False) -> str:
@@ -91,15 +85,7 @@ def generate_node_key(key_dir: Path, node_id: int, *, force: bool = False) -> st
     key = X25519PrivateKey.generate()
     pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                             serialization.NoEncryption())
-    tmp = private.with_name(private.name + ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    try:
-        os.fchmod(fd, 0o600)
-        os.write(fd, pem)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    os.replace(tmp, private)
+    write_private(private, pem)
     public = public_hex(key.public_key())
     private.with_suffix(".pub").write_text(public + "\n")
     return public
@@ -134,23 +120,8 @@ def load_node_key(path: Path, hint: str = "make it with `groundstation keys add-
                   "copy it to the drone (0600)") -> X25519PrivateKey:
     """The X25519 private key in `path`; ConfigError if missing (saying `hint`), unreadable or
     readable by group or others."""
-    try:
-        mode = path.stat().st_mode
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"no node key {path}: {hint}") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read the node key {path}: {exc.strerror}") from None
-    if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise ConfigError(f"{path} is accessible by group or others (mode "
-                          f"{stat.S_IMODE(mode):04o}): chmod 600 {path}")
-    try:
-        key = serialization.load_pem_private_key(data, password=None)
-    except (ValueError, TypeError):
-        raise ConfigError(f"{path} is not a PEM private key") from None
-    if not isinstance(key, X25519PrivateKey):
-        raise ConfigError(f"{path} is not an X25519 key")
-    return key
+    return load_private_pem(path, "node key", X25519PrivateKey,  # type: ignore[type-abstract]
+                            kind="X25519", missing=hint)
 
 
 # -- tags ------------------------------------------------------------------------------------
