@@ -18,8 +18,9 @@ from pathlib import Path
 
 import yaml
 
-from groundstation.certs import NodeFiles, make_swarm_certs, write_private
+from groundstation.certs import NodeFiles, make_swarm_certs
 from swarmcore.bus import GROUND_STATION_NAME, BusConfig, SwarmAccess, drone_common_name
+from swarmcore.keyfiles import write_private
 
 SIGNING_KEY_FILE = "mavlink.key"
 
