@@ -236,8 +236,9 @@ class Px4(AutopilotStrategy):
 
     autopilot = Autopilot.PX4
     setpoint_before_offboard = True
-    stall_hold_gap_s = 0.8  # COM_OF_LOSS_T (1 s, deploy/px4-params.txt) less 0.2 s of jitter;
-    # then COM_OBL_RC_ACT, which deploy/ sets to Hold
+    stall_hold_gap_s = 0.5  # half COM_OF_LOSS_T (1 s, deploy/px4-params.txt; then COM_OBL_RC_ACT,
+    # which deploy/ sets to Hold): the gap PX4 sees also holds the link's and its own delays,
+    # which the companion's count of its sends cannot see (0.8 s missed a real failsafe hold)
 
     def decode_mode(self, custom_mode: int) -> FlightMode:
         return _decode_px4(custom_mode)

@@ -84,9 +84,9 @@ def test_our_own_stall_is_retaken_bounded_and_spaced() -> None:
 
 
 def test_a_hold_after_a_gap_too_short_for_px4s_failsafe_is_somebodys() -> None:
-    """A busy companion's 0.6 s gap is under COM_OF_LOSS_T: PX4 did not hold because of it."""
+    """A 0.3 s gap is far under COM_OF_LOSS_T: PX4 did not hold because of it."""
     state = flying()
-    state, asked, holder = tick(state, 10.0, M.HOLD, gap_s=0.6)
+    state, asked, holder = tick(state, 10.0, M.HOLD, gap_s=0.3)
     assert holder is ControlHolder.PILOT and not asked
 
 
